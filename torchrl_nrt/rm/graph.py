@@ -1,0 +1,145 @@
+"""Reward machines as networkx graphs, and pictures of them (matplotlib).
+
+Examples:
+    >>> from torchrl_nrt import RewardMachine
+    >>> rm = RewardMachine.from_text("0\\n[1]\\n(0, 0, '!a', RewardControl())\\n(0, 1, 'a', ConstantRewardFunction(1000))")
+    >>> g = to_networkx(rm)
+    >>> sorted(g.nodes(data="terminal"))
+    [(0, False), (1, True)]
+    >>> [(u, v, d["formula"], d["reward"]) for u, v, d in g.edges(data=True)]
+    [(0, 0, '!a', 'RewardControl()'), (0, 1, 'a', 'ConstantRewardFunction(1000.0)')]
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from os import PathLike
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import networkx as nx
+
+if TYPE_CHECKING:
+    from torchrl_nrt.rm.machine import RewardMachine
+
+__all__ = ["draw", "to_networkx"]
+
+
+def to_networkx(rm: RewardMachine) -> nx.MultiDiGraph:
+    """The machine as a :class:`networkx.MultiDiGraph`.
+
+    Nodes are the state ids, with attributes ``index`` (position in ``rm.states``), ``initial`` and
+    ``terminal``. Edges are keyed by their formula text and carry ``formula``, ``reward`` (text),
+    ``coefficients`` (constant, control, forward), ``transition`` (the transition id) and ``line``.
+    Graph attributes: ``initial_state`` and ``propositions``.
+    """
+    graph = nx.MultiDiGraph(initial_state=rm.initial_state, propositions=rm.propositions)
+    for i, state in enumerate(rm.states):
+        graph.add_node(state, index=i, initial=state == rm.initial_state, terminal=state in rm.terminal_states)
+    for t, edge in enumerate(rm.edges):
+        graph.add_edge(
+            edge.source,
+            edge.target,
+            key=edge.formula.to_text(),
+            formula=edge.formula.to_text(),
+            reward=edge.reward.to_text(),
+            coefficients=edge.reward.coefficients,
+            transition=t,
+            line=edge.line,
+        )
+    return graph
+
+
+def _depths(rm: RewardMachine) -> dict[int, int]:
+    """Breadth-first depth of each state from the initial state; unreachable states go one column further."""
+    graph = nx.DiGraph((e.source, e.target) for e in rm.edges)
+    graph.add_nodes_from(rm.states)
+    depth = nx.single_source_shortest_path_length(graph, rm.initial_state)
+    last = max(depth.values(), default=0) + 1
+    return {s: depth.get(s, last) for s in rm.states}
+
+
+def _short_reward(text: str) -> str:
+    if text.startswith("ConstantRewardFunction("):
+        return text[len("ConstantRewardFunction(") : -1]
+    return text.removesuffix("()")
+
+
+def _edge_labels(rm: RewardMachine) -> dict[tuple[int, int], str]:
+    labels: dict[tuple[int, int], list[str]] = defaultdict(list)
+    for edge in rm.edges:
+        labels[(edge.source, edge.target)].append(f"{edge.formula.to_text()} : {_short_reward(edge.reward.to_text())}")
+    return {pair: "\n".join(texts) for pair, texts in labels.items()}
+
+
+def draw(rm: RewardMachine, path: str | PathLike[str], *, title: str | None = None) -> Path:
+    """Draws the machine, left to right by distance from the initial state, and saves it.
+
+    The initial state is green with an incoming arrow, terminal states have a double ring; each edge
+    is labelled ``formula : reward`` (several edges between one pair share one label, one line each).
+
+    Args:
+        rm: the machine.
+        path: output file; the suffix picks the format (``.png``, ``.svg``, ``.pdf``).
+        title: text above the picture (default: the machine's source).
+
+    Returns:
+        The path written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    depth = _depths(rm)
+    simple = nx.DiGraph()
+    for state in rm.states:
+        simple.add_node(state, layer=depth[state])
+    simple.add_edges_from((e.source, e.target) for e in rm.edges)
+    pos = nx.multipartite_layout(simple, subset_key="layer", align="vertical", scale=1.0)
+    columns = max(depth.values()) + 1
+    fig, ax = plt.subplots(figsize=(max(6.0, 2.6 * columns), 5.5))
+    colors = ["#b7e4a7" if s == rm.initial_state else "#f7c6c6" if s in rm.terminal_states else "#dde6f5" for s in simple]
+    nx.draw_networkx_nodes(simple, pos, ax=ax, node_size=1300, node_color=colors, edgecolors="black", linewidths=1.5)
+    terminal = [s for s in simple if s in rm.terminal_states]
+    nx.draw_networkx_nodes(
+        simple, pos, nodelist=terminal, ax=ax, node_size=1900, node_color="none", edgecolors="black", linewidths=1.2
+    )
+    nx.draw_networkx_labels(simple, pos, ax=ax, font_size=12, font_weight="bold")
+    loops = [(u, v) for u, v in simple.edges if u == v]
+    two_way = [(u, v) for u, v in simple.edges if u != v and simple.has_edge(v, u)]
+    one_way = [(u, v) for u, v in simple.edges if u != v and not simple.has_edge(v, u)]
+    labels = _edge_labels(rm)
+    common = {"ax": ax, "arrows": True, "arrowsize": 16, "node_size": 1300}
+    nx.draw_networkx_edges(simple, pos, edgelist=one_way, **common)
+    nx.draw_networkx_edges(simple, pos, edgelist=two_way, connectionstyle="arc3,rad=0.25", **common)
+    nx.draw_networkx_edges(simple, pos, edgelist=loops, **common)
+    box = {"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.7", "alpha": 0.9}
+    nx.draw_networkx_edge_labels(
+        simple, pos, {e: labels[e] for e in one_way}, ax=ax, font_size=8, bbox=box, node_size=1300
+    )
+    nx.draw_networkx_edge_labels(
+        simple,
+        pos,
+        {e: labels[e] for e in two_way},
+        ax=ax,
+        font_size=8,
+        bbox=box,
+        connectionstyle="arc3,rad=0.25",
+        node_size=1300,
+    )
+    span = max((abs(p[1]) for p in pos.values()), default=1.0) or 1.0
+    for u, _ in loops:
+        x, y = pos[u]
+        ax.annotate(labels[(u, u)], (x, y + 0.32 * span), ha="center", va="bottom", fontsize=8, bbox=box)
+    x0, y0 = pos[rm.initial_state]
+    ax.annotate("", xy=(x0 - 0.09, y0), xytext=(x0 - 0.32, y0), arrowprops={"arrowstyle": "-|>", "lw": 1.5})
+    ax.annotate("start", (x0 - 0.32, y0), ha="right", va="center", fontsize=9)
+    ax.set_title(title if title is not None else rm.source, fontsize=11)
+    ax.margins(0.25)
+    ax.axis("off")
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out

@@ -1,0 +1,190 @@
+"""Edge-reward tables: what a reward machine pays on each transition.
+
+A table holds, per transition id (edges in text order, then one "stay" per state index):
+
+* ``coefficients[t] = (constant, control, forward)``: a reward linear in the env's control and
+  forward terms (a machine's own ``ConstantRewardFunction``/``RewardControl``/... rewards);
+* ``shaping[t]``: whether the transition also pays the potential-based term (Eq. 4 of the paper)
+  ``γ·φ(u')·(1 − terminated) − φ(u)``.
+
+The potential of the next state counts as 0 when the step *terminated* (an RM terminal state or
+the env's own termination) and is kept on truncation, so over an episode the shaping terms
+telescope: ``Σ_t γ^t F_t = γ^T φ(u_T)·(1 − terminated_T) − φ(u_0)``.
+
+Constant machine rewards, potential shaping and translated tables are all tables.
+
+Examples:
+    >>> import torch
+    >>> from torchrl_nrt import RewardMachine
+    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'a', ConstantRewardFunction(0))\\n(1, 2, 'b', ConstantRewardFunction(1))")
+    >>> table = RewardTable.potential_shaping(rm, {0: 1.0, 1: 2.0, 2: 0.0}, gamma=0.5)
+    >>> u, u_next, t = torch.tensor([0, 1]), torch.tensor([1, 2]), torch.tensor([0, 1])
+    >>> table.reward(u, u_next, t, terminated=torch.tensor([False, True]))  # 0.5*2-1, 0.5*0*0-2
+    tensor([ 0., -2.])
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import torch
+from torch import nn
+
+from torchrl_nrt.errors import RewardTableError
+from torchrl_nrt.rm.machine import RewardMachine
+
+__all__ = ["RewardTable", "potentials_tensor"]
+
+
+def potentials_tensor(rm: RewardMachine, potentials: Mapping[int, float] | Sequence[float] | torch.Tensor) -> torch.Tensor:
+    """A float32 ``[len(rm.states)]`` vector of potentials, indexed by state index.
+
+    Args:
+        rm: the machine.
+        potentials: state id → potential (every state), or a sequence/tensor in state-index order.
+
+    Raises:
+        RewardTableError: on a missing or unknown state, a wrong length or a non-finite value.
+    """
+    if isinstance(potentials, Mapping):
+        unknown = sorted(set(potentials) - set(rm.states))
+        missing = [s for s in rm.states if s not in potentials]
+        if unknown or missing:
+            raise RewardTableError(
+                f"potentials must give every state of the machine: missing {missing!r}, unknown {unknown!r}"
+            )
+        values = torch.tensor([float(potentials[s]) for s in rm.states], dtype=torch.float32)
+    else:
+        values = torch.as_tensor(potentials, dtype=torch.float32).flatten().clone()
+        if values.numel() != len(rm.states):
+            raise RewardTableError(
+                f"expected {len(rm.states)} potentials (one per state {rm.states!r}), got {values.numel()}"
+            )
+    if not torch.isfinite(values).all():
+        raise RewardTableError(f"potentials must be finite, got {values.tolist()!r}")
+    return values
+
+
+class RewardTable(nn.Module):
+    """Per-transition rewards of one machine, as registered buffers.
+
+    Args:
+        coefficients: ``[T, 3]`` ``(constant, control, forward)`` per transition id.
+        shaping: ``[T]`` bool, the transitions that pay the potential term.
+        potentials: ``[U]`` potential per state index.
+        gamma: the shaping discount γ_R.
+
+    Raises:
+        RewardTableError: on inconsistent shapes or a γ outside ``[0, 1]``.
+    """
+
+    def __init__(
+        self, coefficients: torch.Tensor, shaping: torch.Tensor, potentials: torch.Tensor, gamma: float = 1.0
+    ) -> None:
+        super().__init__()
+        coefficients = torch.as_tensor(coefficients, dtype=torch.float32)
+        shaping = torch.as_tensor(shaping, dtype=torch.bool)
+        potentials = torch.as_tensor(potentials, dtype=torch.float32)
+        if coefficients.ndim != 2 or coefficients.shape[1] != 3:
+            raise RewardTableError(f"coefficients must have shape [T, 3], got {tuple(coefficients.shape)!r}")
+        if shaping.shape != coefficients.shape[:1]:
+            raise RewardTableError(
+                f"shaping must have shape {tuple(coefficients.shape[:1])!r} (one per transition), got {tuple(shaping.shape)!r}"
+            )
+        if potentials.ndim != 1:
+            raise RewardTableError(f"potentials must be a vector, got shape {tuple(potentials.shape)!r}")
+        if not (0.0 <= gamma <= 1.0) or not math.isfinite(gamma):
+            raise RewardTableError(f"gamma must lie in [0, 1], got {gamma!r}")
+        self.gamma = float(gamma)
+        self.register_buffer("coefficients", coefficients)
+        self.register_buffer("shaping", shaping)
+        self.register_buffer("potentials", potentials)
+
+    @classmethod
+    def from_machine(cls, rm: RewardMachine) -> RewardTable:
+        """The machine's own edge rewards (stay transitions pay 0), no shaping."""
+        coefs = [e.reward.coefficients for e in rm.edges] + [(0.0, 0.0, 0.0)] * len(rm.states)
+        return cls(
+            torch.tensor(coefs, dtype=torch.float32).reshape(-1, 3),
+            torch.zeros(rm.num_transitions, dtype=torch.bool),
+            torch.zeros(len(rm.states)),
+        )
+
+    @classmethod
+    def potential_shaping(
+        cls,
+        rm: RewardMachine,
+        potentials: Mapping[int, float] | Sequence[float] | torch.Tensor,
+        gamma: float,
+        *,
+        keep_machine_rewards: bool = False,
+    ) -> RewardTable:
+        """Potential-based shaping ``γ·φ(u')·(1 − terminated) − φ(u)`` on every transition (Eq. 4).
+
+        Args:
+            rm: the machine.
+            potentials: see :func:`potentials_tensor`.
+            gamma: the shaping discount γ_R.
+            keep_machine_rewards: also pay the machine's own edge rewards.
+        """
+        base = cls.from_machine(rm).coefficients if keep_machine_rewards else torch.zeros(rm.num_transitions, 3)
+        return cls(base, torch.ones(rm.num_transitions, dtype=torch.bool), potentials_tensor(rm, potentials), gamma)
+
+    @property
+    def num_transitions(self) -> int:
+        """Number of transition ids."""
+        return self.coefficients.shape[0]
+
+    @property
+    def num_states(self) -> int:
+        """Number of state indices."""
+        return self.potentials.shape[0]
+
+    @property
+    def uses_control(self) -> bool:
+        """Whether some transition reads the env's control term."""
+        return bool((self.coefficients[:, 1] != 0).any())
+
+    @property
+    def uses_forward(self) -> bool:
+        """Whether some transition reads the env's forward term."""
+        return bool((self.coefficients[:, 2] != 0).any())
+
+    def check_machine(self, rm: RewardMachine) -> None:
+        """Raises :class:`~torchrl_nrt.errors.RewardTableError` unless the table's sizes fit ``rm``."""
+        if self.num_transitions != rm.num_transitions or self.num_states != len(rm.states):
+            raise RewardTableError(
+                f"the reward table has {self.num_transitions} transitions and {self.num_states} states, "
+                f"the machine {rm.num_transitions} transitions and {len(rm.states)} states"
+            )
+
+    def edge_reward(
+        self, transition: torch.Tensor, control: torch.Tensor | None = None, forward: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The linear part ``constant + control·c + forward·f`` of ``transition`` (a term left ``None`` is 0)."""
+        coefs = self.coefficients[transition]
+        out = coefs[..., 0]
+        if control is not None:
+            out = out + coefs[..., 1] * control.reshape(transition.shape)
+        if forward is not None:
+            out = out + coefs[..., 2] * forward.reshape(transition.shape)
+        return out
+
+    def reward(
+        self,
+        u: torch.Tensor,
+        u_next: torch.Tensor,
+        transition: torch.Tensor,
+        terminated: torch.Tensor,
+        control: torch.Tensor | None = None,
+        forward: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The table's reward for a batch of transitions (all arguments of one shape; float32 out)."""
+        out = self.edge_reward(transition, control, forward)
+        alive = (~terminated.reshape(transition.shape)).to(out.dtype)
+        shaped = self.gamma * self.potentials[u_next] * alive - self.potentials[u]
+        return out + self.shaping[transition].to(out.dtype) * shaped
+
+    def extra_repr(self) -> str:
+        return f"transitions={self.num_transitions}, states={self.num_states}, gamma={self.gamma}"
