@@ -103,7 +103,8 @@ def _state(text: str, what: str, lineno: int, source: str, line: str) -> int:
 
 def _edge(line: str, lineno: int, source: str) -> Edge:
     text = _strip_comment(line).strip()
-    if text.count("(") != text.count(")"):
+    unquoted = re.sub(r"'[^']*'|\"[^\"]*\"", "''", text)  # formula parentheses are checked by the formula parser
+    if unquoted.count("(") != unquoted.count(")"):
         raise RewardMachineSyntaxError("unbalanced parentheses", line=lineno, source=source, text=line)
     match = _EDGE.match(text)
     if match is None:

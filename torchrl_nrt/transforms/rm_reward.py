@@ -34,7 +34,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
-from torchrl_nrt.errors import MissingEntryError
+from torchrl_nrt.errors import MissingEntryError, RewardTableError
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms._common import require
 from torchrl_nrt.transforms.keys import RM_STATE_KEY, RM_TRANSITION_KEY, SHAPED_REWARD_KEY
@@ -125,7 +125,8 @@ class RewardMachineReward(Transform):
         return reward_spec
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        """Checks that the reward terms the table uses are provided by the env."""
+        """Checks that the table fits the tracked machine and that the env provides the terms it uses."""
+        self._check_table(observation_spec)
         for key in (self.control_key, self.forward_key):
             if key is not None and key not in observation_spec.keys(include_nested=True):
                 raise MissingEntryError(
@@ -134,6 +135,21 @@ class RewardMachineReward(Transform):
                     f"{sorted(map(str, observation_spec.keys(True, True)))!r}"
                 )
         return observation_spec
+
+    def _check_table(self, observation_spec: Composite) -> None:
+        name = type(self).__name__
+        keys = observation_spec.keys(include_nested=True)
+        if self.in_keys[1] not in keys or self.in_keys[2] not in keys:
+            raise MissingEntryError(
+                f"{name} reads {self.in_keys[1]!r} and {self.in_keys[2]!r}; put a RewardMachineTransform before it"
+            )
+        states = observation_spec[self.in_keys[1]].space.n
+        transitions = observation_spec[self.in_keys[2]].space.n
+        if (states, transitions) != (self.table.num_states, self.table.num_transitions):
+            raise RewardTableError(
+                f"{name}: the reward table has {self.table.num_transitions} transitions and {self.table.num_states} "
+                f"states, the tracked machine {transitions} transitions and {states} states"
+            )
 
     def __repr__(self) -> str:
         return (

@@ -1,0 +1,190 @@
+"""Per-step overhead of the full reward-machine transform stack on a TorchRL ``GymEnv("Ant-v5")`` rollout.
+
+Three arms, measured side by side in one run:
+
+* **(a) bare**: ``GymEnv("Ant-v5")`` with an info dict reader for ``x_position`` and ``reward_ctrl``;
+* **(b) StepCounter**: the same env in a ``TransformedEnv`` with ``StepCounter()`` only, the cost of a
+  cheap, standard TorchRL transform;
+* **(c) RM stack**: the same env with ``LabelingTransform`` (five ``x_position`` thresholds) +
+  ``RewardMachineTransform`` + ``RewardMachineReward`` (the A.3 machine's own rewards, which read
+  ``reward_ctrl``) + ``RewardMachineStateObservation``, on ``tests/data/halfcheetah_a3.rm``.
+
+Each timed run is ``env.rollout(--steps, policy, break_when_any_done=False)`` with a
+``RandomPolicy`` over the same action spec (the same sampling cost in each arm) after seeding torch
+and the env with ``--seed``, so every arm replays the same trajectory (checked: "trajectories
+equal"). The arms are interleaved over ``--repeats`` rounds, in a rotating order, to cancel drift.
+Reported: the median µs/step of each arm, the overheads (b − a) and (c − a) as medians of the
+per-round paired differences, and the ratio (c − a) / (b − a) (project target: <= 1.5). Each arm is
+checked once with ``torchrl.envs.utils.check_env_specs`` and warmed up before timing. No assertion
+is made on the timings.
+
+Run (from the repository root)::
+
+    .venv/bin/python benchmarks/bench_stack_overhead.py
+    .venv/bin/python benchmarks/bench_stack_overhead.py --steps 2000 --repeats 9 --threads 1 \\
+        --json bench_stack_overhead.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import torch
+from torchrl.data import Unbounded
+from torchrl.envs import Compose, EnvBase, GymEnv, StepCounter, TransformedEnv
+from torchrl.envs.libs.gym import default_info_dict_reader
+from torchrl.envs.utils import RandomPolicy, check_env_specs
+
+from torchrl_nrt import RewardMachine
+from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.transforms import (
+    LabelingTransform,
+    RewardMachineReward,
+    RewardMachineStateObservation,
+    RewardMachineTransform,
+)
+
+MACHINE = Path(__file__).resolve().parent.parent / "tests" / "data" / "halfcheetah_a3.rm"
+THRESHOLDS = {"c": 2.0, "e": 4.0, "f": 6.0, "g": 8.0, "a": 10.0}
+ARMS = ("bare", "StepCounter", "RM stack")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--env", default="Ant-v5")
+    parser.add_argument("--steps", type=int, default=2000, help="rollout length of each timed run")
+    parser.add_argument("--repeats", type=int, default=9, help="interleaved rounds (one run per arm each)")
+    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
+    return parser.parse_args(argv)
+
+
+def base_env(name: str) -> GymEnv:
+    """The gym env with ``x_position`` (float64) and ``reward_ctrl`` (float32) read from its info dict."""
+    env = GymEnv(name)
+    reader = default_info_dict_reader(
+        ["x_position", "reward_ctrl"],
+        spec=[Unbounded((), dtype=torch.float64), Unbounded((), dtype=torch.float32)],
+    )
+    env.set_info_dict_reader(reader)
+    return env
+
+
+def rm_stack(rm: RewardMachine) -> Compose:
+    """Labeler + RM state + RM reward + one-hot RM state observation."""
+    conditions = {p: {"key": "x_position", "op": ">", "value": v} for p, v in THRESHOLDS.items()}
+    return Compose(
+        LabelingTransform(rm, conditions),
+        RewardMachineTransform(rm),
+        RewardMachineReward(RewardTable.from_machine(rm)),
+        RewardMachineStateObservation(rm),
+    )
+
+
+def build_arms(name: str, rm: RewardMachine) -> dict[str, EnvBase]:
+    """The three arms, each on its own env instance."""
+    return {
+        "bare": base_env(name),
+        "StepCounter": TransformedEnv(base_env(name), StepCounter()),
+        "RM stack": TransformedEnv(base_env(name), rm_stack(rm)),
+    }
+
+
+def timed_rollout(env: EnvBase, policy: RandomPolicy, steps: int, seed: int) -> tuple[float, float]:
+    """Seconds per step of one seeded rollout, and a checksum of its observations."""
+    torch.manual_seed(seed)
+    env.set_seed(seed)
+    start = time.perf_counter()
+    td = env.rollout(steps, policy, break_when_any_done=False)
+    elapsed = time.perf_counter() - start
+    return elapsed / steps, float(td["next", "observation"].sum())
+
+
+def rotated(items: tuple[str, ...], k: int) -> tuple[str, ...]:
+    """``items`` rotated left by ``k``."""
+    k %= len(items)
+    return items[k:] + items[:k]
+
+
+def run(args: argparse.Namespace) -> dict[str, object]:
+    """Checks, warms up and times the arms; returns the figures."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rm = RewardMachine.from_file(MACHINE)
+    envs = build_arms(args.env, rm)
+    policies = {arm: RandomPolicy(env.action_spec) for arm, env in envs.items()}
+    for env in envs.values():
+        check_env_specs(env, seed=args.seed)
+    for arm in ARMS:
+        timed_rollout(envs[arm], policies[arm], min(args.steps, 200), args.seed)
+    per_step: dict[str, list[float]] = {arm: [] for arm in ARMS}
+    checksums: set[float] = set()
+    for r in range(args.repeats):
+        for arm in rotated(ARMS, r):
+            seconds, checksum = timed_rollout(envs[arm], policies[arm], args.steps, args.seed)
+            per_step[arm].append(seconds * 1e6)
+            checksums.add(checksum)
+    for env in envs.values():
+        env.close()
+    return summarize(per_step, len(checksums) == 1)
+
+
+def summarize(per_step: dict[str, list[float]], same_trajectory: bool) -> dict[str, object]:
+    """Medians per arm and of the per-round paired overheads."""
+    bare, counter, stack = (per_step[arm] for arm in ARMS)
+    counter_overhead = statistics.median(b - a for a, b in zip(bare, counter))
+    stack_overhead = statistics.median(c - a for a, c in zip(bare, stack))
+    return {
+        "us_per_step": {arm: statistics.median(v) for arm, v in per_step.items()},
+        "us_per_step_all": per_step,
+        "stepcounter_overhead_us": counter_overhead,
+        "rm_stack_overhead_us": stack_overhead,
+        "ratio": stack_overhead / counter_overhead if counter_overhead > 0 else float("nan"),
+        "trajectories_equal": same_trajectory,
+    }
+
+
+def markdown_table(res: dict[str, object]) -> str:
+    """The results as a markdown table."""
+    us = res["us_per_step"]
+    return "\n".join(
+        [
+            "| arm | µs/step | overhead vs bare (µs/step) |",
+            "|---|---:|---:|",
+            f"| (a) bare GymEnv + info reader | {us['bare']:.1f} | — |",
+            f"| (b) + StepCounter | {us['StepCounter']:.1f} | {res['stepcounter_overhead_us']:.1f} |",
+            f"| (c) + RM stack (labels, state, reward, one-hot) | {us['RM stack']:.1f} "
+            f"| {res['rm_stack_overhead_us']:.1f} |",
+            f"| ratio (c − a) / (b − a) | | {res['ratio']:.2f} |",
+        ]
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    print(
+        f"torch {torch.__version__}, {platform.python_implementation()} {platform.python_version()}, "
+        f"env {args.env}, torch threads: {torch.get_num_threads()}, steps: {args.steps}, "
+        f"repeats: {args.repeats} (interleaved, medians), seed: {args.seed}"
+    )
+    res = run(args)
+    print(f"trajectories equal: {res['trajectories_equal']}\n")
+    print(markdown_table(res))
+    if args.json is not None:
+        config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+        config["torch_threads"] = torch.get_num_threads()
+        args.json.write_text(json.dumps({"config": config, "results": res}, indent=2) + "\n", encoding="utf-8")
+        print(f"\nwrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
