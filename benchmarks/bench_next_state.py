@@ -7,7 +7,10 @@ Measured, per machine (A.2.2 NChain and A.3 HalfCheetah from ``tests/data``) and
 * **reference**: :class:`torchrl_nrt.rm.reference.ReferenceStepper` called once per environment per
   time step from a Python loop, the way classic reward-machine libraries step. It receives the true
   propositions as Python ``frozenset`` objects, built outside the timed region (one shared object
-  per distinct label vector, so their hashes are cached: this favours the reference).
+  per distinct label vector, so their hashes are cached: the reference's best case);
+* **reference, tensor stream**: the same stepper fed from the label tensor itself, as it would be
+  inside a TorchRL env: each step converts ``labels[t]`` to Python (``tolist``) and builds each
+  env's set of true propositions in the timed loop.
 
 Both consume the same random label stream ``[steps, batch, P]`` (each proposition true with
 probability ``--p-true``, so transitions actually happen). Before timing, the two next-state and
@@ -92,6 +95,16 @@ def run_reference(stepper: ReferenceStepper, u0: list[int], props: list[list[fro
     return u
 
 
+def run_reference_from_tensor(stepper: ReferenceStepper, u0: list[int], labels: torch.Tensor, names: tuple[str, ...]) -> list[int]:
+    """Steps each environment from the label tensor, converting each row to a set of true propositions."""
+    u = list(u0)
+    step = stepper.step
+    for t in range(labels.shape[0]):
+        for i, row in enumerate(labels[t].tolist()):
+            u[i] = step(u[i], frozenset(p for p, on in zip(names, row) if on))[0]
+    return u
+
+
 def traces_equal(
     compiled: CompiledRewardMachine, stepper: ReferenceStepper, labels: torch.Tensor, props: list[list[frozenset[str]]]
 ) -> bool:
@@ -130,6 +143,7 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
     with torch.inference_mode():
         t_compiled = best_seconds(lambda: run_compiled(compiled, u0, labels), args.repeats)
     t_reference = best_seconds(lambda: run_reference(stepper, ref_u0, props), args.repeats)
+    t_stream = best_seconds(lambda: run_reference_from_tensor(stepper, ref_u0, labels, rm.propositions), args.repeats)
     n = args.steps * batch
     return {
         "machine": name,
@@ -139,6 +153,8 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
         "compiled_per_s": n / t_compiled,
         "reference_per_s": n / t_reference,
         "ratio": t_reference / t_compiled,
+        "reference_stream_per_s": n / t_stream,
+        "ratio_stream": t_stream / t_compiled,
         "traces_equal": equal,
     }
 
@@ -146,13 +162,13 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
 def markdown_table(rows: list[dict[str, object]]) -> str:
     """The results as a markdown table."""
     lines = [
-        "| machine | batch | compiled (transitions/s) | reference (transitions/s) | compiled / reference |",
-        "|---|---:|---:|---:|---:|",
+        "| machine | batch | compiled (transitions/s) | reference, pre-built sets | ratio | reference, tensor stream | ratio |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['machine']} | {r['batch']} | {r['compiled_per_s']:.3g} | {r['reference_per_s']:.3g} "
-            f"| {r['ratio']:.3g}x |"
+            f"| {r['ratio']:.3g}x | {r['reference_stream_per_s']:.3g} | {r['ratio_stream']:.3g}x |"
         )
     return "\n".join(lines)
 
@@ -175,6 +191,7 @@ def main(argv: list[str] | None = None) -> None:
             print(
                 f"{name:16s} batch {batch:5d}: compiled {row['compiled_per_s']:.3g}/s, "
                 f"reference {row['reference_per_s']:.3g}/s, ratio {row['ratio']:.3g}x, "
+                f"tensor-stream reference ratio {row['ratio_stream']:.3g}x, "
                 f"traces equal: {row['traces_equal']}"
             )
     print(f"\ntraces equal: {all(r['traces_equal'] for r in rows)}\n")

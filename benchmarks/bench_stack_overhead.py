@@ -7,7 +7,9 @@ Three arms, measured side by side in one run:
   cheap, standard TorchRL transform;
 * **(c) RM stack**: the same env with ``LabelingTransform`` (five ``x_position`` thresholds) +
   ``RewardMachineTransform`` + ``RewardMachineReward`` (the A.3 machine's own rewards, which read
-  ``reward_ctrl``) + ``RewardMachineStateObservation``, on ``tests/data/halfcheetah_a3.rm``.
+  ``reward_ctrl``) + ``RewardMachineStateObservation``, on the shipped A.3 machine (``load_rm("SparseAnt")``);
+* **(d) four no-ops**: four transforms that each write one constant key, the floor cost of any
+  four-transform stack in TorchRL's ``Compose`` (context for the ratio).
 
 Each timed run is ``env.rollout(--steps, policy, break_when_any_done=False)`` with a
 ``RandomPolicy`` over the same action spec (the same sampling cost in each arm) after seeding torch
@@ -32,16 +34,18 @@ import json
 import platform
 import statistics
 import time
-import warnings
 from pathlib import Path
 
 import torch
 from torchrl.data import Unbounded
-from torchrl.envs import Compose, EnvBase, GymEnv, StepCounter, TransformedEnv
+from tensordict import TensorDictBase
+from torchrl.data import Composite
+from torchrl.envs import Compose, EnvBase, GymEnv, StepCounter, Transform, TransformedEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 from torchrl.envs.utils import RandomPolicy, check_env_specs
 
 from torchrl_nrt import RewardMachine
+from torchrl_nrt.envs import load_rm
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms import (
     LabelingTransform,
@@ -50,9 +54,8 @@ from torchrl_nrt.transforms import (
     RewardMachineTransform,
 )
 
-MACHINE = Path(__file__).resolve().parent.parent / "tests" / "data" / "halfcheetah_a3.rm"
 THRESHOLDS = {"c": 2.0, "e": 4.0, "f": 6.0, "g": 8.0, "a": 10.0}
-ARMS = ("bare", "StepCounter", "RM stack")
+ARMS = ("bare", "StepCounter", "RM stack", "4 no-ops")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -88,12 +91,31 @@ def rm_stack(rm: RewardMachine) -> Compose:
     )
 
 
+class NoOp(Transform):
+    """Writes one constant scalar entry at reset and step: the floor cost of one transform and one key."""
+
+    def __init__(self, key: str) -> None:
+        super().__init__(in_keys=[], out_keys=[key])
+        self.value = torch.zeros(())
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return next_tensordict.set(self.out_keys[0], self.value)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return tensordict_reset.set(self.out_keys[0], self.value)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        observation_spec[self.out_keys[0]] = Unbounded(observation_spec.shape, device=observation_spec.device)
+        return observation_spec
+
+
 def build_arms(name: str, rm: RewardMachine) -> dict[str, EnvBase]:
-    """The three arms, each on its own env instance."""
+    """The arms, each on its own env instance."""
     return {
         "bare": base_env(name),
         "StepCounter": TransformedEnv(base_env(name), StepCounter()),
         "RM stack": TransformedEnv(base_env(name), rm_stack(rm)),
+        "4 no-ops": TransformedEnv(base_env(name), Compose(*(NoOp(f"noop_{i}") for i in range(4)))),
     }
 
 
@@ -115,9 +137,7 @@ def rotated(items: tuple[str, ...], k: int) -> tuple[str, ...]:
 
 def run(args: argparse.Namespace) -> dict[str, object]:
     """Checks, warms up and times the arms; returns the figures."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        rm = RewardMachine.from_file(MACHINE)
+    rm = load_rm("SparseAnt")
     envs = build_arms(args.env, rm)
     policies = {arm: RandomPolicy(env.action_spec) for arm, env in envs.items()}
     for env in envs.values():
@@ -138,14 +158,17 @@ def run(args: argparse.Namespace) -> dict[str, object]:
 
 def summarize(per_step: dict[str, list[float]], same_trajectory: bool) -> dict[str, object]:
     """Medians per arm and of the per-round paired overheads."""
-    bare, counter, stack = (per_step[arm] for arm in ARMS)
+    bare, counter, stack, noops = (per_step[arm] for arm in ARMS)
     counter_overhead = statistics.median(b - a for a, b in zip(bare, counter))
     stack_overhead = statistics.median(c - a for a, c in zip(bare, stack))
+    noop_overhead = statistics.median(d - a for a, d in zip(bare, noops))
     return {
         "us_per_step": {arm: statistics.median(v) for arm, v in per_step.items()},
         "us_per_step_all": per_step,
         "stepcounter_overhead_us": counter_overhead,
         "rm_stack_overhead_us": stack_overhead,
+        "noop_overhead_us": noop_overhead,
+        "noop_ratio": noop_overhead / counter_overhead if counter_overhead > 0 else float("nan"),
         "ratio": stack_overhead / counter_overhead if counter_overhead > 0 else float("nan"),
         "trajectories_equal": same_trajectory,
     }
@@ -162,7 +185,10 @@ def markdown_table(res: dict[str, object]) -> str:
             f"| (b) + StepCounter | {us['StepCounter']:.1f} | {res['stepcounter_overhead_us']:.1f} |",
             f"| (c) + RM stack (labels, state, reward, one-hot) | {us['RM stack']:.1f} "
             f"| {res['rm_stack_overhead_us']:.1f} |",
+            f"| (d) + four no-op transforms, one key each (the floor of four transforms) | {us['4 no-ops']:.1f} "
+            f"| {res['noop_overhead_us']:.1f} |",
             f"| ratio (c − a) / (b − a) | | {res['ratio']:.2f} |",
+            f"| ratio (d − a) / (b − a) | | {res['noop_ratio']:.2f} |",
         ]
     )
 

@@ -129,7 +129,7 @@ class CompiledRewardMachine(nn.Module):
         """Transition ids taken from state indices ``u`` on ``labels`` (bool ``[*u.shape, P]``)."""
         self.check_labels(u, labels)
         if self.mode == "table":
-            bits = (labels.long() * self.powers).sum(-1)
+            bits = (labels * self.powers).sum(-1)  # bool * int64 promotes to int64
             return self.next_table[u, bits]
         stay = u + self.num_edges
         if self.num_edges == 0:

@@ -72,6 +72,38 @@ def _edge_labels(rm: RewardMachine) -> dict[tuple[int, int], str]:
     return {pair: "\n".join(texts) for pair, texts in labels.items()}
 
 
+_NODE_SIZE = 1300  # matplotlib marker area, points^2
+
+
+def _set_limits(ax: object, pos: dict[int, object], columns: int) -> None:
+    """Fixes the data limits before anything is drawn in pixels (self-loops, the start arrow)."""
+    xs = [float(p[0]) for p in pos.values()]
+    ys = [float(p[1]) for p in pos.values()]
+    step = (max(xs) - min(xs)) / max(columns - 1, 1) or 1.0
+    ax.set_xlim(min(xs) - 0.7 * step, max(xs) + 0.5 * step)  # type: ignore[attr-defined]
+    ax.set_ylim(min(ys) - 0.6 * step, max(ys) + 0.9 * step)  # type: ignore[attr-defined]
+
+
+def _self_loop(ax: object, center: object, radius: float, label: str, box: dict[str, object]) -> None:
+    """A small loop on top of a node, drawn in pixels so its size does not depend on the layout."""
+    from matplotlib.patches import FancyArrowPatch
+
+    x, y = ax.transData.transform(center)  # type: ignore[attr-defined]
+    loop = FancyArrowPatch(
+        (x - 0.55 * radius, y + 0.85 * radius),
+        (x + 0.55 * radius, y + 0.85 * radius),
+        connectionstyle="arc3,rad=-1.6",
+        arrowstyle="-|>",
+        mutation_scale=14,
+        lw=1.0,
+        transform=None,
+    )
+    ax.add_artist(loop)  # type: ignore[attr-defined]
+    ax.annotate(  # type: ignore[attr-defined]
+        label, (x, y + 2.2 * radius), xycoords="figure pixels", ha="center", va="bottom", fontsize=8, bbox=box
+    )
+
+
 def draw(rm: RewardMachine, path: str | PathLike[str], *, title: str | None = None) -> Path:
     """Draws the machine, left to right by distance from the initial state, and saves it.
 
@@ -98,25 +130,25 @@ def draw(rm: RewardMachine, path: str | PathLike[str], *, title: str | None = No
     simple.add_edges_from((e.source, e.target) for e in rm.edges)
     pos = nx.multipartite_layout(simple, subset_key="layer", align="vertical", scale=1.0)
     columns = max(depth.values()) + 1
-    fig, ax = plt.subplots(figsize=(max(6.0, 2.6 * columns), 5.5))
+    dpi = 130
+    fig, ax = plt.subplots(figsize=(max(6.0, 2.6 * columns), 5.5), dpi=dpi)
+    _set_limits(ax, pos, columns)
     colors = ["#b7e4a7" if s == rm.initial_state else "#f7c6c6" if s in rm.terminal_states else "#dde6f5" for s in simple]
-    nx.draw_networkx_nodes(simple, pos, ax=ax, node_size=1300, node_color=colors, edgecolors="black", linewidths=1.5)
+    nx.draw_networkx_nodes(simple, pos, ax=ax, node_size=_NODE_SIZE, node_color=colors, edgecolors="black", linewidths=1.5)
     terminal = [s for s in simple if s in rm.terminal_states]
     nx.draw_networkx_nodes(
         simple, pos, nodelist=terminal, ax=ax, node_size=1900, node_color="none", edgecolors="black", linewidths=1.2
     )
     nx.draw_networkx_labels(simple, pos, ax=ax, font_size=12, font_weight="bold")
-    loops = [(u, v) for u, v in simple.edges if u == v]
     two_way = [(u, v) for u, v in simple.edges if u != v and simple.has_edge(v, u)]
     one_way = [(u, v) for u, v in simple.edges if u != v and not simple.has_edge(v, u)]
     labels = _edge_labels(rm)
-    common = {"ax": ax, "arrows": True, "arrowsize": 16, "node_size": 1300}
+    common = {"ax": ax, "arrows": True, "arrowsize": 16, "node_size": _NODE_SIZE}
     nx.draw_networkx_edges(simple, pos, edgelist=one_way, **common)
     nx.draw_networkx_edges(simple, pos, edgelist=two_way, connectionstyle="arc3,rad=0.25", **common)
-    nx.draw_networkx_edges(simple, pos, edgelist=loops, **common)
     box = {"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.7", "alpha": 0.9}
     nx.draw_networkx_edge_labels(
-        simple, pos, {e: labels[e] for e in one_way}, ax=ax, font_size=8, bbox=box, node_size=1300
+        simple, pos, {e: labels[e] for e in one_way}, ax=ax, font_size=8, bbox=box, node_size=_NODE_SIZE
     )
     nx.draw_networkx_edge_labels(
         simple,
@@ -126,20 +158,18 @@ def draw(rm: RewardMachine, path: str | PathLike[str], *, title: str | None = No
         font_size=8,
         bbox=box,
         connectionstyle="arc3,rad=0.25",
-        node_size=1300,
+        node_size=_NODE_SIZE,
     )
-    span = max((abs(p[1]) for p in pos.values()), default=1.0) or 1.0
-    for u, _ in loops:
-        x, y = pos[u]
-        ax.annotate(labels[(u, u)], (x, y + 0.32 * span), ha="center", va="bottom", fontsize=8, bbox=box)
-    x0, y0 = pos[rm.initial_state]
-    ax.annotate("", xy=(x0 - 0.09, y0), xytext=(x0 - 0.32, y0), arrowprops={"arrowstyle": "-|>", "lw": 1.5})
-    ax.annotate("start", (x0 - 0.32, y0), ha="right", va="center", fontsize=9)
+    radius = (_NODE_SIZE**0.5) / 2 * dpi / 72  # node radius in pixels
+    for u in (u for u, v in simple.edges if u == v):
+        _self_loop(ax, pos[u], radius, labels[(u, u)], box)
+    x0, y0 = ax.transData.transform(pos[rm.initial_state])
+    start = {"xycoords": "figure pixels", "textcoords": "figure pixels"}
+    ax.annotate("", xy=(x0 - radius, y0), xytext=(x0 - 3.2 * radius, y0), arrowprops={"arrowstyle": "-|>", "lw": 1.5}, **start)
+    ax.annotate("start", (x0 - 3.3 * radius, y0), ha="right", va="center", fontsize=9, **start)
     ax.set_title(title if title is not None else rm.source, fontsize=11)
-    ax.margins(0.25)
     ax.axis("off")
-    fig.tight_layout()
     out = Path(path)
-    fig.savefig(out, dpi=130)
+    fig.savefig(out, dpi=dpi)
     plt.close(fig)
     return out

@@ -100,6 +100,12 @@ class RewardTable(nn.Module):
         self.register_buffer("coefficients", coefficients)
         self.register_buffer("shaping", shaping)
         self.register_buffer("potentials", potentials)
+        # derived, per-term columns (one index op each per step); not saved in state dicts
+        self.register_buffer("constant_coef", coefficients[:, 0].clone(), persistent=False)
+        self.register_buffer("control_coef", coefficients[:, 1].clone(), persistent=False)
+        self.register_buffer("forward_coef", coefficients[:, 2].clone(), persistent=False)
+        self.register_buffer("shaping_weight", shaping.to(torch.float32), persistent=False)
+        self._shaping_mode = "none" if not shaping.any() else "all" if shaping.all() else "some"
 
     @classmethod
     def from_machine(cls, rm: RewardMachine) -> RewardTable:
@@ -163,12 +169,11 @@ class RewardTable(nn.Module):
         self, transition: torch.Tensor, control: torch.Tensor | None = None, forward: torch.Tensor | None = None
     ) -> torch.Tensor:
         """The linear part ``constant + control·c + forward·f`` of ``transition`` (a term left ``None`` is 0)."""
-        coefs = self.coefficients[transition]
-        out = coefs[..., 0]
+        out = self.constant_coef[transition]
         if control is not None:
-            out = out + coefs[..., 1] * control.reshape(transition.shape)
+            out = out + self.control_coef[transition] * control.reshape(transition.shape)
         if forward is not None:
-            out = out + coefs[..., 2] * forward.reshape(transition.shape)
+            out = out + self.forward_coef[transition] * forward.reshape(transition.shape)
         return out
 
     def reward(
@@ -182,9 +187,13 @@ class RewardTable(nn.Module):
     ) -> torch.Tensor:
         """The table's reward for a batch of transitions (all arguments of one shape; float32 out)."""
         out = self.edge_reward(transition, control, forward)
-        alive = (~terminated.reshape(transition.shape)).to(out.dtype)
-        shaped = self.gamma * self.potentials[u_next] * alive - self.potentials[u]
-        return out + self.shaping[transition].to(out.dtype) * shaped
+        if self._shaping_mode == "none":
+            return out
+        next_potential = torch.where(terminated.reshape(transition.shape), 0.0, self.potentials[u_next])
+        shaped = self.gamma * next_potential - self.potentials[u]
+        if self._shaping_mode == "some":
+            shaped = self.shaping_weight[transition] * shaped
+        return out + shaped
 
     def extra_repr(self) -> str:
         return f"transitions={self.num_transitions}, states={self.num_states}, gamma={self.gamma}"

@@ -36,7 +36,7 @@ from tensordict.utils import NestedKey
 from torchrl_nrt.errors import LabelError, NRTError
 from torchrl_nrt.transforms._common import require
 
-__all__ = ["AllOf", "AnyOf", "Compare", "Condition", "NotOf", "condition_from_dict"]
+__all__ = ["AllOf", "AnyOf", "Compare", "Condition", "NotOf", "compare", "condition_from_dict", "read_entry"]
 
 _OPS: dict[str, Callable[[torch.Tensor, float], torch.Tensor]] = {
     "<": operator.lt,
@@ -50,6 +50,31 @@ _OPS: dict[str, Callable[[torch.Tensor, float], torch.Tensor]] = {
 
 def _key_text(key: NestedKey) -> str | list[str]:
     return key if isinstance(key, str) else list(key)
+
+
+def read_entry(tensordict: TensorDictBase, key: NestedKey, index: int | None) -> torch.Tensor:
+    """``tensordict[key][..., index]`` as a tensor of ``tensordict.batch_size``.
+
+    Raises:
+        MissingEntryError: the entry is absent.
+        LabelError: the entry does not reduce to the batch shape.
+    """
+    x = require(tensordict, key, "Compare")
+    if index is not None:
+        x = x[..., index]
+    batch = tensordict.batch_size
+    if x.shape != batch:
+        if x.shape == (*batch, 1):
+            return x.squeeze(-1)
+        raise LabelError(
+            f"entry {key!r} has shape {tuple(x.shape)!r}, expected {tuple(batch)!r} (or give an 'index' into its last dim)"
+        )
+    return x
+
+
+def compare(x: torch.Tensor, op: str, threshold: torch.Tensor | float) -> torch.Tensor:
+    """``x <op> threshold`` for an operator name of :class:`Compare`."""
+    return _OPS[op](x, threshold)
 
 
 @dataclass(frozen=True)
@@ -81,19 +106,7 @@ class Compare:
 
     def evaluate(self, tensordict: TensorDictBase) -> torch.Tensor:
         """Bool tensor of ``tensordict.batch_size``."""
-        x = require(tensordict, self.key, "Compare")
-        if self.index is not None:
-            x = x[..., self.index]
-        batch = tensordict.batch_size
-        if x.shape != batch:
-            if x.shape == (*batch, 1):
-                x = x.squeeze(-1)
-            else:
-                raise LabelError(
-                    f"entry {self.key!r} has shape {tuple(x.shape)!r}, expected {tuple(batch)!r} "
-                    f"(or give an 'index' into its last dim)"
-                )
-        return _OPS[self.op](x, self.value)
+        return _OPS[self.op](read_entry(tensordict, self.key, self.index), self.value)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""

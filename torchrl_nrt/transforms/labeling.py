@@ -30,7 +30,7 @@ from torchrl.envs import Transform
 
 from torchrl_nrt.errors import LabelError, MissingEntryError, NRTError, UnknownPropositionError
 from torchrl_nrt.rm.machine import RewardMachine
-from torchrl_nrt.transforms.conditions import Condition, condition_from_dict
+from torchrl_nrt.transforms.conditions import Compare, Condition, compare, condition_from_dict, read_entry
 from torchrl_nrt.transforms.keys import RM_LABELS_KEY
 
 __all__ = ["LabelFunction", "LabelingTransform"]
@@ -86,6 +86,47 @@ class LabelingTransform(Transform):
             self.conditions = self._resolve(props, conditions)
             in_keys = sorted({k for c in self.conditions for k in c.keys}, key=str)
         super().__init__(in_keys=list(in_keys or []), out_keys=[out_key])
+        self._plan: list[tuple[NestedKey, int | None, str, str] | int] = []
+        if self.conditions is not None:
+            self._compile_conditions(self.conditions)
+
+    def _compile_conditions(self, conditions: tuple[Condition, ...]) -> None:
+        """Groups plain comparisons on one (key, index, op) into one tensor comparison per step.
+
+        ``_plan`` lists the parts in output-column order: a group ``(key, index, op, buffer name)`` or
+        the position of a proposition evaluated on its own; ``order`` maps concatenated columns back
+        to proposition order.
+        """
+        groups: dict[tuple[NestedKey, int | None, str], list[int]] = {}
+        singles: list[int] = []
+        for i, cond in enumerate(conditions):
+            if isinstance(cond, Compare):
+                groups.setdefault((cond.key, cond.index, cond.op), []).append(i)
+            else:
+                singles.append(i)
+        columns: list[int] = []
+        for g, ((key, index, op), members) in enumerate(groups.items()):
+            values = [float(conditions[i].value) for i in members]  # type: ignore[union-attr]
+            self.register_buffer(f"_thresholds_{g}", torch.tensor(values, dtype=torch.float64))
+            self._plan.append((key, index, op, f"_thresholds_{g}"))
+            columns.extend(members)
+        self._plan.extend(singles)
+        columns.extend(singles)
+        order = torch.tensor([columns.index(i) for i in range(len(conditions))], dtype=torch.int64)
+        self._identity_order = columns == list(range(len(conditions)))
+        self.register_buffer("_order", order)
+
+    def _label_by_plan(self, tensordict: TensorDictBase) -> torch.Tensor:
+        parts = []
+        for step in self._plan:
+            if isinstance(step, int):
+                parts.append(self.conditions[step].evaluate(tensordict).unsqueeze(-1))  # type: ignore[index]
+            else:
+                key, index, op, buffer = step
+                x = read_entry(tensordict, key, index)
+                parts.append(compare(x.unsqueeze(-1), op, getattr(self, buffer).to(x.dtype)))
+        labels = parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+        return labels if self._identity_order else labels[..., self._order]
 
     @staticmethod
     def _resolve(props: tuple[str, ...], conditions: Mapping[str, Any]) -> tuple[Condition, ...]:
@@ -111,7 +152,7 @@ class LabelingTransform(Transform):
         if self.conditions is not None:
             if not self.conditions:
                 return torch.zeros((*next_tensordict.batch_size, 0), dtype=torch.bool, device=next_tensordict.device)
-            return torch.stack([c.evaluate(next_tensordict) for c in self.conditions], dim=-1)
+            return self._label_by_plan(next_tensordict)
         labels = self.fn(tensordict, next_tensordict)  # type: ignore[misc]
         expected = (*next_tensordict.batch_size, len(self.propositions))
         if not isinstance(labels, torch.Tensor) or labels.dtype != torch.bool or tuple(labels.shape) != expected:

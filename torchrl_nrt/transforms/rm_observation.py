@@ -57,11 +57,12 @@ class RewardMachineStateObservation(Transform):
             raise NRTError(f"num_states must be positive, got {self.num_states!r}")
         self.dtype = dtype
         super().__init__(in_keys=[in_key], out_keys=[out_key])
+        # rows of the identity: one index op per step (F.one_hot checks the range, which costs more)
+        self.register_buffer("eye", torch.eye(self.num_states, dtype=dtype))
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         u = require(next_tensordict, self.in_keys[0], type(self).__name__, "; put a RewardMachineTransform first")
-        onehot = torch.nn.functional.one_hot(u, self.num_states).to(self.dtype)
-        next_tensordict.set(self.out_keys[0], onehot)
+        next_tensordict.set(self.out_keys[0], self.eye[u])
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:

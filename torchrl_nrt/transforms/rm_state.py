@@ -123,6 +123,8 @@ class RewardMachineTransform(Transform):
         next_tensordict.set(self.transition_key, transition)
         if self._has_terminals:
             ended = self.compiled.terminal[u_next]
+            if ended.device.type == "cpu" and not ended.any():
+                return next_tensordict  # nothing to flag (on CPU the check costs less than the writes)
             for key in (self.terminated_key, self.done_key):
                 flag = require(next_tensordict, key, type(self).__name__)
                 next_tensordict.set(key, flag | ended.reshape(flag.shape))
