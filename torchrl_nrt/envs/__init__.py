@@ -1,25 +1,28 @@
-"""The paper's environments and their reward machines (shipped as package data).
+"""The paper's environments, each with its reward machine (package data) and labeler.
 
-So far this holds the shipped machines; the environments themselves come with
-``make_env`` (see the project's issues).
+``make_env(name, **options)`` returns a TorchRL env with its labeler and RM state tracking attached
+(``rm_transforms=False`` leaves them off); ``load_rm(name)`` returns the shipped machine;
+``list_envs()`` the names.
 
 Examples:
     >>> rm = load_rm("SparseHalfCheetah")
     >>> rm.propositions, rm.terminal_states
     (('a', 'c', 'e', 'f', 'g'), (5,))
-    >>> "SparseAnt" in machine_names()
-    True
+    >>> load_rm("SignWithTrap").terminal_states
+    (3, 4)
 """
 
 from __future__ import annotations
 
+import importlib
 import warnings
 from importlib import resources
 
+from torchrl_nrt.envs.registry import Built, list_envs, make_env, register
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
 
-__all__ = ["load_rm", "machine_names"]
+__all__ = ["Built", "list_envs", "load_rm", "machine_names", "make_env", "register"]
 
 # env name -> machine file in torchrl_nrt/envs/machines
 _MACHINES = {
@@ -27,7 +30,14 @@ _MACHINES = {
     "SparseHopper": "sparse_mujoco.rm",
     "SparseAnt": "sparse_mujoco.rm",
     "SparseCheetahDMC": "sparse_mujoco.rm",
+    "TextSign": "sign.rm",
+    "MiniworldSign": "sign.rm",
+    "SignWithTrap": "sign_with_trap.rm",
+    "MiniworldSignWithTrap": "sign_with_trap.rm",
 }
+
+# modules that register builders on import (none imports an optional simulator at module level)
+_ENV_MODULES = ("mujoco", "miniworld_sign")
 
 
 def machine_names() -> list[str]:
@@ -47,3 +57,11 @@ def load_rm(name: str) -> RewardMachine:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a shipped machine must load without overlap warnings
         return RewardMachine.from_text(path.read_text(encoding="utf-8"), source=f"torchrl_nrt/envs/machines/{_MACHINES[name]}")
+
+
+for _module in _ENV_MODULES:
+    try:
+        importlib.import_module(f"torchrl_nrt.envs.{_module}")
+    except ModuleNotFoundError as err:  # a module not written yet; the others still register
+        if err.name != f"torchrl_nrt.envs.{_module}":
+            raise

@@ -1,0 +1,100 @@
+from __future__ import annotations
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_nrt.envs import load_rm, make_env
+from torchrl_nrt.envs.mujoco import DEFAULTS, checkpoint_conditions
+from torchrl_nrt.errors import NRTError
+
+NAMES = list(DEFAULTS)
+
+
+def physics_qpos(env):
+    """The simulator's qpos array (root x first) behind a make_env env."""
+    sim = env.base_env._env
+    return sim.physics.data.qpos if hasattr(sim, "physics") else sim.unwrapped.data.qpos
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_specs_with_rm_transforms(name):
+    env = make_env(name)
+    try:
+        check_env_specs(env, break_when_any_done="both")
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_labeler_covers_exactly_the_machine(name):
+    env = make_env(name)
+    labeler = env.transform[-2]
+    assert set(labeler.propositions) == set(load_rm(name).propositions)
+    env.close()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_scripted_push_fires_every_checkpoint_in_order_and_pays_at_goal(name):
+    """Each step moves the robot's root 1/30 of the way to the goal (plus the physics' own motion)."""
+    env = make_env(name, seed=0)
+    goal = DEFAULTS[name][2]
+    qpos = physics_qpos(env)
+    zero = env.full_action_spec["action"].zero()
+
+    def push(td):
+        qpos[0] += goal / 30
+        return td.set("action", zero)
+
+    data = env.rollout(60, push)
+    env.close()
+    states = data["next", "rm_state"].tolist()
+    visited = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
+    assert visited == [0, 1, 2, 3, 4, 5] or visited == [1, 2, 3, 4, 5]
+    reward = data["next", "reward"].squeeze(-1)
+    assert reward[-1].item() == pytest.approx(1000.0 + data["next", "reward_ctrl"][-1].item())
+    assert (reward[:-1] <= 0).all()  # only control penalties before the goal
+    assert data["next", "terminated"][-1].item() and not data["next", "terminated"][:-1].any()
+    assert data["next", "x_position"][-1].item() > goal
+
+
+def test_no_control_penalty_is_zero_until_the_goal():
+    env = make_env("SparseHalfCheetah", control_penalty=False, seed=0)
+    data = env.rollout(20)
+    env.close()
+    assert (data["next", "reward"] == 0).all()
+    assert "dense_reward" in data["next"].keys()
+
+
+def test_checkpoint_options_are_checked():
+    with pytest.raises(NRTError, match=r"four increasing checkpoints before the goal, got checkpoints=\(1\.0, 3\.0, 2\.0, 4\.0\), goal=5\.0"):
+        checkpoint_conditions((1.0, 3.0, 2.0, 4.0), 5.0)
+    with pytest.raises(NRTError, match=r"'SparseAnt' does not take option\(s\) \['speed'\]"):
+        make_env("SparseAnt", speed=3)
+    with pytest.raises(NRTError, match=r"unknown env 'SparseWalker'"):
+        make_env("SparseWalker")
+
+
+def test_custom_checkpoints_move_the_labels():
+    env = make_env("SparseAnt", checkpoints=(0.1, 0.2, 0.3, 0.4), goal=0.5)
+    labeler = env.transform[-2]
+    values = [c.value for c in labeler.conditions]
+    assert dict(zip(labeler.propositions, values)) == {"a": 0.5, "c": 0.1, "e": 0.2, "f": 0.3, "g": 0.4}
+    env.close()
+
+
+def test_parallel_workers():
+    env = make_env("SparseHalfCheetah", num_workers=2)
+    try:
+        check_env_specs(env, break_when_any_done="both")
+        assert env.rollout(5)["next", "rm_state"].shape == (2, 5)
+    finally:
+        env.close()
+
+
+def test_bare_task_without_rm_transforms():
+    env = make_env("SparseHopper", rm_transforms=False)
+    assert "rm_state" not in env.observation_spec.keys()
+    check_env_specs(env, break_when_any_done="both")
+    env.close()
+    assert torch.is_tensor(env.observation_spec["x_position"].zero())

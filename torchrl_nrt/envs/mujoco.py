@@ -1,0 +1,141 @@
+"""Sparse MuJoCo tasks (paper section 5.2, A.4.3): reach a goal x position, paid 1000 there.
+
+Names: ``SparseHalfCheetah``, ``SparseHopper``, ``SparseAnt`` (gymnasium ``*-v5``) and
+``SparseCheetahDMC`` (dm-control's cheetah: the same machine on another simulator). Each keeps the
+robot's dynamics and its own failure terminations (Hopper and Ant end when unhealthy), replaces
+the reward with 1000 on passing the goal (the episode ends there) plus, by default, the control
+penalty every step, and reads ``x_position`` (and ``reward_ctrl``) into the tensordict. The
+labels are the A.3 machine's checkpoints: proposition ``c, e, f, g`` when ``x_position`` exceeds
+the 1st..4th checkpoint, ``a`` when it exceeds the goal.
+
+Per-robot defaults: HalfCheetah uses the paper's A.3 positions (2, 4, 6, 8; goal 10). A uniformly
+random policy's best x over 10 episodes of 1000 steps was measured at 4.48 m for HalfCheetah, 1.51 m
+for Ant and 0.17 m for Hopper (``shared`` notes, measured-facts), so the paper's 2 m spacing gives
+Ant and Hopper no label at all while exploring; their defaults halve (Ant: 1, 2, 3, 4; goal 5) and
+quarter (Hopper: 0.5, 1, 1.5, 2; goal 2.5) the spacing. Every position is an option.
+
+Examples:
+    >>> from torchrl_nrt.envs import make_env
+    >>> env = make_env("SparseHalfCheetah")
+    >>> sorted(k for k in env.observation_spec.keys() if isinstance(k, str))
+    ['observation', 'reward_ctrl', 'rm_labels', 'rm_state', 'rm_transition', 'x_position']
+    >>> env.close()
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from torchrl.data import Unbounded
+from torchrl.envs import CatTensors, EnvBase, GymEnv, ParallelEnv, TransformedEnv
+from torchrl.envs.libs.dm_control import DMControlEnv
+from torchrl.envs.libs.gym import default_info_dict_reader
+
+from torchrl_nrt.envs.registry import Built, register
+from torchrl_nrt.envs.sparse_goal import SparseGoalReward
+from torchrl_nrt.errors import NRTError
+
+__all__ = ["CHECKPOINT_PROPOSITIONS", "DEFAULTS", "checkpoint_conditions"]
+
+#: the A.3 machine's propositions for the 1st..4th checkpoint and the goal
+CHECKPOINT_PROPOSITIONS = ("c", "e", "f", "g", "a")
+
+#: name -> (simulator id, default checkpoints, default goal)
+DEFAULTS: dict[str, tuple[str, tuple[float, ...], float]] = {
+    "SparseHalfCheetah": ("HalfCheetah-v5", (2.0, 4.0, 6.0, 8.0), 10.0),
+    "SparseHopper": ("Hopper-v5", (0.5, 1.0, 1.5, 2.0), 2.5),
+    "SparseAnt": ("Ant-v5", (1.0, 2.0, 3.0, 4.0), 5.0),
+    "SparseCheetahDMC": ("cheetah", (2.0, 4.0, 6.0, 8.0), 10.0),
+}
+
+
+def checkpoint_conditions(checkpoints: Sequence[float], goal: float) -> dict[str, dict[str, Any]]:
+    """Label conditions of the A.3 machine: ``x_position`` past each checkpoint and past the goal.
+
+    Raises:
+        NRTError: unless there are four checkpoints, increasing, all before the goal.
+    """
+    points = [float(x) for x in checkpoints]
+    if len(points) != 4 or any(b <= a for a, b in zip(points, points[1:])) or points[-1] >= goal:
+        raise NRTError(
+            f"the A.3 machine needs four increasing checkpoints before the goal, got checkpoints={tuple(checkpoints)!r}, "
+            f"goal={goal!r}"
+        )
+    return {p: {"key": "x_position", "op": ">", "value": x} for p, x in zip(CHECKPOINT_PROPOSITIONS, [*points, goal])}
+
+
+def _info_reader() -> default_info_dict_reader:
+    return default_info_dict_reader(
+        ["x_position", "reward_ctrl"], spec=[Unbounded((), dtype=torch.float64), Unbounded((), dtype=torch.float32)]
+    )
+
+
+def _gym_env(env_id: str, max_steps: int, device: Any) -> EnvBase:
+    env = GymEnv(env_id, device=device, max_episode_steps=max_steps)
+    env.set_info_dict_reader(_info_reader())
+    return env
+
+
+class _CheetahWithPosition(DMControlEnv):
+    """dm-control cheetah that reports ``x_position`` (root slide joint) and the control cost in ``info``."""
+
+    CTRL_COST_WEIGHT = 0.1  # gymnasium HalfCheetah's weight, so both cheetahs pay alike
+
+    def _output_transform(self, timestep_tuple: Any) -> tuple[Any, ...]:
+        observation, reward, terminated, truncated, done, info = super()._output_transform(timestep_tuple)
+        physics = self._env.physics
+        info = {
+            "x_position": np.float64(physics.named.data.qpos["rootx"][0]),
+            "reward_ctrl": np.float32(-self.CTRL_COST_WEIGHT * float(np.square(physics.data.ctrl).sum())),
+        }
+        return observation, reward, terminated, truncated, done, info
+
+
+def _dmc_env(max_steps: int, device: Any) -> EnvBase:
+    # dm-control's cheetah episodes last 1000 steps of 0.01 s; the time limit is set in seconds
+    env = _CheetahWithPosition("cheetah", "run", device=device, time_limit=max_steps * 0.01)
+    env.set_info_dict_reader(_info_reader())
+    return TransformedEnv(env, CatTensors(["position", "velocity"], "observation", del_keys=False))
+
+
+def _base(name: str, max_steps: int, device: Any) -> EnvBase:
+    if name == "SparseCheetahDMC":
+        return _dmc_env(max_steps, device)
+    return _gym_env(DEFAULTS[name][0], max_steps, device)
+
+
+def _build(
+    name: str,
+    *,
+    checkpoints: Sequence[float] | None = None,
+    goal: float | None = None,
+    goal_reward: float = 1000.0,
+    control_penalty: bool = True,
+    max_steps: int = 1000,
+    num_workers: int = 1,
+    seed: int | None = None,
+    device: Any = None,
+) -> Built:
+    from torchrl_nrt.envs import load_rm
+
+    _, default_points, default_goal = DEFAULTS[name]
+    goal = default_goal if goal is None else float(goal)
+    conditions = checkpoint_conditions(default_points if checkpoints is None else checkpoints, goal)
+    if max_steps < 1 or num_workers < 1:
+        raise NRTError(f"max_steps and num_workers must be positive, got {max_steps!r} and {num_workers!r}")
+    factory = functools.partial(_base, name, max_steps, device)
+    base = factory() if num_workers == 1 else ParallelEnv(num_workers, factory)
+    sparse = SparseGoalReward(goal, goal_reward=goal_reward, control_key="reward_ctrl" if control_penalty else None)
+    env = base if isinstance(base, TransformedEnv) else TransformedEnv(base)
+    env.append_transform(sparse)
+    if seed is not None:
+        env.set_seed(seed)
+    return Built(env=env, rm=load_rm(name), conditions=conditions)
+
+
+for _name in DEFAULTS:
+    register(_name)(functools.partial(_build, _name))

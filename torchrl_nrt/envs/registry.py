@@ -1,0 +1,104 @@
+"""The registry behind :func:`torchrl_nrt.envs.make_env`.
+
+An env module registers a *builder* under each name it provides. A builder takes the user's
+options as keyword arguments and returns a :class:`Built`: the base TorchRL env (with whatever
+transforms the task itself needs, such as a step limit or a reward change), the machine the env
+pairs with, and the labeler conditions for that machine (see
+:mod:`torchrl_nrt.transforms.conditions`). :func:`make_env` then appends the labeler and the RM
+state transform, unless asked not to.
+
+Examples:
+    >>> sorted(name for name in list_envs() if name.startswith("Sparse"))[:1]
+    ['SparseAnt']
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from torchrl.envs import Compose, EnvBase, TransformedEnv
+
+from torchrl_nrt.errors import NRTError
+from torchrl_nrt.rm.machine import RewardMachine
+from torchrl_nrt.transforms import LabelingTransform, RewardMachineTransform
+
+__all__ = ["Built", "list_envs", "make_env", "register"]
+
+
+@dataclass(frozen=True)
+class Built:
+    """What a builder returns.
+
+    Attributes:
+        env: the base env (may already be a ``TransformedEnv`` with task transforms).
+        rm: the reward machine of the task.
+        conditions: proposition → label condition (JSON form or :data:`Condition`).
+    """
+
+    env: EnvBase
+    rm: RewardMachine
+    conditions: Mapping[str, Any]
+
+
+Builder = Callable[..., Built]
+_BUILDERS: dict[str, Builder] = {}
+
+
+def register(name: str) -> Callable[[Builder], Builder]:
+    """Registers ``builder`` under ``name`` (a decorator)."""
+
+    def deco(builder: Builder) -> Builder:
+        if name in _BUILDERS:
+            raise NRTError(f"env name {name!r} is registered twice")
+        _BUILDERS[name] = builder
+        return builder
+
+    return deco
+
+
+def list_envs() -> list[str]:
+    """The names :func:`make_env` accepts, sorted."""
+    return sorted(_BUILDERS)
+
+
+def _builder(name: str) -> Builder:
+    if name not in _BUILDERS:
+        raise NRTError(f"unknown env {name!r}; known: {list_envs()!r}")
+    return _BUILDERS[name]
+
+
+def build(name: str, **options: Any) -> Built:
+    """Runs the builder of ``name``; unknown options are an error naming the accepted ones."""
+    builder = _builder(name)
+    params = inspect.signature(builder).parameters
+    takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    unknown = sorted(set(options) - set(params))
+    if unknown and not takes_any:
+        raise NRTError(f"{name!r} does not take option(s) {unknown!r}; options: {sorted(params)!r}")
+    return builder(**options)
+
+
+def make_env(name: str, *, rm_transforms: bool = True, step_on_reset: bool = False, **options: Any) -> EnvBase:
+    """The TorchRL env ``name`` with its labeler and RM state tracking attached.
+
+    Args:
+        name: one of :func:`list_envs`.
+        rm_transforms: attach the labeler and the RM state transform (``False``: the bare task).
+        step_on_reset: passed to :class:`~torchrl_nrt.transforms.RewardMachineTransform`.
+        **options: the env's own options (see each builder's docstring).
+
+    Raises:
+        NRTError: an unknown name or option.
+    """
+    built = build(name, **options)
+    if not rm_transforms:
+        return built.env
+    stack = [LabelingTransform(built.rm, built.conditions), RewardMachineTransform(built.rm, step_on_reset=step_on_reset)]
+    if isinstance(built.env, TransformedEnv):
+        for t in stack:
+            built.env.append_transform(t)
+        return built.env
+    return TransformedEnv(built.env, Compose(*stack))
