@@ -14,6 +14,6 @@ def test_shipped_mujoco_machines_are_the_paper_a3_machine(name):
 
 
 def test_unknown_env_name():
-    with pytest.raises(NRTError, match=r"no reward machine is shipped for 'Nope'; known: \['MiniworldSign', 'MiniworldSignWithTrap', 'SignWithTrap', 'SparseAnt'"):
+    with pytest.raises(NRTError, match=r"no reward machine is shipped for 'Nope'; known: \['MiniworldSign', 'MiniworldSignWithTrap', 'NChain-5', 'NChain-9', 'NChain-F', 'SignWithTrap'"):
         load_rm("Nope")
     assert machine_names() == sorted(machine_names())

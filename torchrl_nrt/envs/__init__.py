@@ -15,7 +15,6 @@ Examples:
 from __future__ import annotations
 
 import importlib
-import warnings
 from importlib import resources
 
 from torchrl_nrt.envs.registry import Built, list_envs, make_env, register
@@ -26,6 +25,9 @@ __all__ = ["Built", "list_envs", "load_rm", "machine_names", "make_env", "regist
 
 # env name -> machine file in torchrl_nrt/envs/machines
 _MACHINES = {
+    "NChain-5": "nchain.rm",
+    "NChain-9": "nchain.rm",
+    "NChain-F": "nchain_f.rm",
     "SparseHalfCheetah": "sparse_mujoco.rm",
     "SparseHopper": "sparse_mujoco.rm",
     "SparseAnt": "sparse_mujoco.rm",
@@ -36,8 +38,11 @@ _MACHINES = {
     "MiniworldSignWithTrap": "sign_with_trap.rm",
 }
 
+# machine file -> groups of propositions that never hold together (positions on one chain)
+_EXCLUSIVE = {"nchain.rm": [("a", "b", "c", "d", "g")]}
+
 # modules that register builders on import (none imports an optional simulator at module level)
-_ENV_MODULES = ("mujoco", "miniworld_sign")
+_ENV_MODULES = ("nchain", "sign", "mujoco", "miniworld_sign")
 
 
 def machine_names() -> list[str]:
@@ -53,10 +58,11 @@ def load_rm(name: str) -> RewardMachine:
     """
     if name not in _MACHINES:
         raise NRTError(f"no reward machine is shipped for {name!r}; known: {machine_names()!r}")
-    path = resources.files("torchrl_nrt.envs") / "machines" / _MACHINES[name]
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a shipped machine must load without overlap warnings
-        return RewardMachine.from_text(path.read_text(encoding="utf-8"), source=f"torchrl_nrt/envs/machines/{_MACHINES[name]}")
+    file = _MACHINES[name]
+    path = resources.files("torchrl_nrt.envs") / "machines" / file
+    text = path.read_text(encoding="utf-8")
+    # a shipped machine has no overlapping edges once its exclusive propositions are declared
+    return RewardMachine.from_text(text, source=f"torchrl_nrt/envs/machines/{file}", exclusive=_EXCLUSIVE.get(file, ()), strict=True)
 
 
 for _module in _ENV_MODULES:
