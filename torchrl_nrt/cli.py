@@ -4,6 +4,8 @@ Usage::
 
     nrt check FILE [--strict] [--json] [--propositions a,b,c] [--exclusive a,c ...]
     nrt draw FILE -o OUT.png
+    nrt match SOURCE TARGET [--json] [--approximate]
+    nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--gamma G] [--scale S] [--approximate]
 
 ``nrt check`` prints the machine's summary and exits 0; on a bad file it prints the error (with the
 line number) to stderr and exits 1. Overlapping edges are warnings (on stderr) unless ``--strict``.
@@ -60,18 +62,33 @@ def build_parser() -> argparse.ArgumentParser:
     draw = sub.add_parser("draw", help="draw a machine to an image file")
     machine_args(draw)
     draw.add_argument("-o", "--output", required=True, help="output image (.png, .svg, .pdf)")
+    matcher = sub.add_parser("match", help="match a source machine to a target machine")
+    matcher.add_argument("source", help="the source machine (.rm)")
+    matcher.add_argument("target", help="the target machine (.rm)")
+    matcher.add_argument("--json", action="store_true", help="print one JSON object")
+    matcher.add_argument("--approximate", action="store_true", help="fall back to an approximate map")
+    trans = sub.add_parser("translate", help="write the target's translated reward table")
+    trans.add_argument("--source", required=True, help="a source artifact (JSON, from the source recipe)")
+    trans.add_argument("--target", required=True, help="the target machine (.rm)")
+    trans.add_argument("-o", "--output", required=True, help="the table (JSON)")
+    trans.add_argument("--gamma", type=float, default=None, help="shaping discount (default: the source's)")
+    trans.add_argument("--scale", type=float, default=1.0, help="factor on the translated potentials")
+    trans.add_argument("--approximate", action="store_true", help="fall back to an approximate map")
     return parser
 
 
-def _load(args: argparse.Namespace) -> RewardMachine:
+def _read(path: str, **options: object) -> RewardMachine:
+    """Loads a machine, printing its overlap warnings to stderr."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        rm = RewardMachine.from_file(
-            args.file, strict=args.strict, propositions=args.propositions, exclusive=args.exclusive
-        )
+        rm = RewardMachine.from_file(path, **options)
     for warning in caught:
         print(f"warning: {warning.message}", file=sys.stderr)
     return rm
+
+
+def _load(args: argparse.Namespace) -> RewardMachine:
+    return _read(args.file, strict=args.strict, propositions=args.propositions, exclusive=args.exclusive)
 
 
 def summary(rm: RewardMachine) -> dict[str, object]:
@@ -104,11 +121,44 @@ def _draw(args: argparse.Namespace) -> int:
     return 0
 
 
+def _match(args: argparse.Namespace) -> int:
+    from torchrl_nrt.translation import match
+
+    found = match(_read(args.source), _read(args.target), approximate=args.approximate)
+    if args.json:
+        print(json.dumps(found.to_json()))
+        return 0
+    print(f"kind:  {found.kind} (score {found.score})")
+    for t, s in found.state_map.items():
+        print(f"state {t} -> {s if s is not None else '-'}")
+    for t, s in found.proposition_map.items():
+        print(f"proposition {t} -> {s if s is not None else '-'}")
+    return 0
+
+
+def _translate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from torchrl_nrt.translation import match
+    from torchrl_nrt.translation.artifact import SourceArtifact
+    from torchrl_nrt.translation.translate import translate
+
+    artifact = SourceArtifact.load(args.source)
+    target = _read(args.target)
+    found = match(artifact.rm, target, approximate=args.approximate)
+    gamma = artifact.gamma if args.gamma is None else args.gamma
+    table = translate(artifact.potentials, found, target, gamma=gamma, scale=args.scale)
+    out = Path(args.output)
+    out.write_text(json.dumps({**table.to_json(target), "match": found.to_json()}, indent=2) + "\n", encoding="utf-8")
+    print(f"{found.kind} match; wrote {out}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs ``nrt`` with ``argv`` (default: the process arguments); returns the exit code."""
     args = build_parser().parse_args(argv)
     try:
-        return {"check": _check, "draw": _draw}[args.command](args)
+        return {"check": _check, "draw": _draw, "match": _match, "translate": _translate}[args.command](args)
     except (NRTError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1

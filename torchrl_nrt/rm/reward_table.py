@@ -34,7 +34,9 @@ from torch import nn
 from torchrl_nrt.errors import RewardTableError
 from torchrl_nrt.rm.machine import RewardMachine
 
-__all__ = ["RewardTable", "potentials_tensor"]
+__all__ = ["TABLE_FORMAT", "RewardTable", "potentials_tensor"]
+
+TABLE_FORMAT = "torchrl_nrt.table/1"
 
 
 def potentials_tensor(rm: RewardMachine, potentials: Mapping[int, float] | Sequence[float] | torch.Tensor) -> torch.Tensor:
@@ -194,6 +196,39 @@ class RewardTable(nn.Module):
         if self._shaping_mode == "some":
             shaped = self.shaping_weight[transition] * shaped
         return out + shaped
+
+    def to_json(self, rm: RewardMachine | None = None) -> dict[str, object]:
+        """The table as a JSON object (with the machine's text when given)."""
+        out: dict[str, object] = {
+            "format": TABLE_FORMAT,
+            "gamma": self.gamma,
+            "coefficients": self.coefficients.tolist(),
+            "shaping": self.shaping.tolist(),
+            "potentials": self.potentials.tolist(),
+        }
+        if rm is not None:
+            self.check_machine(rm)
+            out["machine"] = rm.to_text()
+        return out
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, object], *, source: str = "<json>") -> RewardTable:
+        """Reads :meth:`to_json`'s object.
+
+        Raises:
+            RewardTableError: naming ``source`` and the key, on a wrong format or a missing key.
+        """
+        if data.get("format") != TABLE_FORMAT:
+            raise RewardTableError(f"{source}: not a reward table (format {data.get('format')!r}, expected {TABLE_FORMAT!r})")
+        missing = [k for k in ("gamma", "coefficients", "shaping", "potentials") if k not in data]
+        if missing:
+            raise RewardTableError(f"{source}: missing key(s) {missing!r}")
+        return cls(
+            torch.tensor(data["coefficients"], dtype=torch.float32).reshape(-1, 3),
+            torch.tensor(data["shaping"], dtype=torch.bool),
+            torch.tensor(data["potentials"], dtype=torch.float32),
+            float(data["gamma"]),  # type: ignore[arg-type]
+        )
 
     def extra_repr(self) -> str:
         return f"transitions={self.num_transitions}, states={self.num_states}, gamma={self.gamma}"

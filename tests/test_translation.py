@@ -1,0 +1,332 @@
+from __future__ import annotations
+
+import json
+import math
+import random
+import subprocess
+import sys
+import warnings
+
+import networkx as nx
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from torchrl_nrt import RewardMachine
+from torchrl_nrt.envs import load_rm, make_env
+from torchrl_nrt.errors import NRTError, RewardTableError
+from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.rm.text_format import Edge
+from torchrl_nrt.translation import (
+    MatchError,
+    all_rm_homomorphisms,
+    all_rm_isomorphisms,
+    approximate_match,
+    is_rm_isomorphic,
+    match,
+)
+from torchrl_nrt.translation.artifact import SourceArtifact
+from torchrl_nrt.translation.matching import state_kinds, transition_graph
+from torchrl_nrt.translation.potentials import ProductValues, machine_values, potentials_from_rollout
+from torchrl_nrt.translation.translate import translate
+
+from .strategies import machines
+
+MUJOCO = ["SparseHalfCheetah", "SparseHopper", "SparseAnt", "SparseCheetahDMC"]
+
+
+def assert_valid(source, target, state_map, kind):
+    """The map keeps kinds and edges (iso: both ways; homo: smaller edges become image-free paths)."""
+    ks, kt = state_kinds(source), state_kinds(target)
+    gs, gt = transition_graph(source), transition_graph(target)
+    images = [v for v in state_map.values() if v is not None]
+    assert len(images) == len(set(images)), "not injective"
+    assert set(state_map) == set(target.states)
+    for t, s in state_map.items():
+        if s is not None:
+            assert kt[t] == ks[s]
+    assert state_map[target.initial_state] == source.initial_state
+    if kind == "isomorphic":
+        assert len(images) == len(source.states)
+        assert {(state_map[u], state_map[v]) for u, v in gt.edges} == set(gs.edges)
+        return
+    if len(target.states) <= len(source.states):
+        small, large, m = gt, gs, state_map
+    else:
+        small, large = gs, gt
+        m = {s: t for t, s in state_map.items() if s is not None}
+    image = set(m.values())
+    for u, v in small.edges:
+        inner = large.subgraph((set(large) - image) | {m[u], m[v]})
+        assert nx.has_path(inner, m[u], m[v]), f"edge {u}->{v} is not a path {m[u]}->{m[v]}"
+
+
+# ---------------------------------------------------------------- the paper's pairs
+def test_nchain5_to_nchain9_is_isomorphic_in_checkpoint_order():
+    found = match(load_rm("NChain-5"), load_rm("NChain-9"))
+    assert found.kind == "isomorphic"
+    assert found.state_map == {s: s for s in range(6)}
+    assert found.proposition_map == {p: p for p in ("a", "b", "c", "d", "g", "grab")}
+    assert_valid(load_rm("NChain-5"), load_rm("NChain-9"), found.state_map, found.kind)
+
+
+@pytest.mark.parametrize("target", MUJOCO)
+def test_nchain_f_to_sparse_mujoco_is_homomorphic(target):
+    source = load_rm("NChain-F")
+    found = match(source, load_rm(target))
+    assert found.kind == "homomorphic"
+    assert found.state_map == {0: 0, 1: 1, 2: 2, 3: 3, 4: 4, 5: 6}  # the goal maps to F's terminal
+    assert found.proposition_map == {"c": "A", "e": "B", "f": "C", "g": "D", "a": "F"}
+    assert_valid(source, load_rm(target), found.state_map, found.kind)
+    assert len(list(all_rm_homomorphisms(source, load_rm(target)))) == 5  # which stage is skipped
+
+
+def test_sign_pairs_are_isomorphic_and_the_trap_maps_to_the_trap():
+    found = match(load_rm("TextSign"), load_rm("MiniworldSign"))
+    assert found.kind == "isomorphic" and found.state_map == {0: 0, 1: 1, 2: 2, 3: 3}
+    trap = match(load_rm("SignWithTrap"), load_rm("MiniworldSignWithTrap"))
+    assert trap.kind == "isomorphic" and trap.state_map[4] == 4 and trap.proposition_map["trap"] == "trap"
+    assert state_kinds(load_rm("SignWithTrap"))[4] == "failing"
+
+
+def test_accepting_and_failing_terminals_never_mix():
+    # one machine whose only terminal is accepting, one whose only terminal is a failing trap
+    good = RewardMachine.from_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(1))\n")
+    bad = RewardMachine.from_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(-10))\n")
+    assert not is_rm_isomorphic(good, bad)
+    with pytest.raises(MatchError, match=r"state kinds: source \{'accepting': 1, 'initial': 1\}, target \{'failing': 1, 'initial': 1\}"):
+        match(good, bad)
+
+
+def test_no_match_error_names_sizes_and_degrees():
+    with pytest.raises(MatchError, match=r"sizes: source 6 states / 9 edges, target 6 / 5; .*out-degrees: source \[0, 1, 2, 2, 2, 2\]"):
+        match(load_rm("NChain-5"), load_rm("SparseAnt"))
+
+
+def test_approximate_mode_reports_a_score():
+    found = match(load_rm("NChain-5"), load_rm("SparseAnt"), approximate=True)
+    assert found.kind == "approximate" and 0.0 <= found.score < 1.0
+    assert found.state_map[0] == 0 and found.state_map[5] == 5  # initial and accepting kept by the kind costs
+    exact = approximate_match(load_rm("TextSign"), load_rm("MiniworldSign"))
+    assert exact.score == 1.0
+
+
+# ---------------------------------------------------------------- random machines, permuted and relabelled
+def permuted(rm, seed):
+    rng = random.Random(seed)
+    ids = list(rm.states)
+    new_ids = rng.sample(range(100, 100 + 3 * len(ids)), len(ids))
+    rename = dict(zip(ids, new_ids))
+    props = {p: f"q{i}" for i, p in enumerate(rng.sample(list(rm.propositions), len(rm.propositions)))}
+    text = rm.to_text()
+    edges = [
+        Edge(rename[e.source], rename[e.target], _relabel(e.formula, props), e.reward) for e in rm.edges
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = RewardMachine(rename[rm.initial_state], [rename[t] for t in rm.terminal_states], edges)
+    assert text  # the original is untouched
+    return out, rename
+
+
+def _relabel(formula, props):
+    from torchrl_nrt.rm.formula import Formula
+
+    text = formula.to_text()
+    for old, new in sorted(props.items(), key=lambda kv: -len(kv[0])):
+        text = _replace_word(text, old, new)
+    return Formula.parse(text)
+
+
+def _replace_word(text, old, new):
+    import re
+
+    return re.sub(rf"\b{re.escape(old)}\b", new, text)
+
+
+@settings(max_examples=60, deadline=None)
+@given(machines(max_states=6), st.integers(0, 10_000))
+def test_random_machines_match_their_permuted_copies(rm, seed):
+    copy, rename = permuted(rm, seed)
+    maps = list(all_rm_isomorphisms(rm, copy))
+    graph = transition_graph(rm)
+    reachable_initial = graph.nodes[rm.initial_state]["kind"] == "initial"
+    assert reachable_initial
+    assert maps, "a permuted copy must be isomorphic"
+    for m in maps:
+        assert_valid(rm, copy, m, "isomorphic")
+    assert {rename[s]: s for s in rm.states} in maps
+    chosen = match(rm, copy)
+    assert chosen.kind == "isomorphic"
+    assert_valid(rm, copy, chosen.state_map, chosen.kind)
+
+
+# ---------------------------------------------------------------- potentials
+def test_machine_values_on_a_chain_are_discounted_goal_rewards():
+    values = machine_values(load_rm("NChain-F"), gamma=0.5).as_dict()
+    assert values == {0: 31.25, 1: 62.5, 2: 125.0, 3: 250.0, 4: 500.0, 5: 1000.0, 6: 0.0}
+
+
+def test_product_values_of_nchain5_follow_the_shortest_path():
+    pv = ProductValues(make_env("NChain-5", max_steps=1000), gamma=0.9)
+    r = 1 - 1 / 1000  # the first step's reward, with the step counter frozen
+    phi = pv.potentials().as_dict()
+    # g -> a -> b -> grab: 3 steps from the start (state 0); from c (state 3) one more, from d (4) two more
+    assert phi[0] == pytest.approx(0.9**2 * r) and phi[2] == pytest.approx(r)
+    assert phi[3] == pytest.approx(0.9**3 * r) and phi[4] == pytest.approx(0.9**4 * r)
+
+
+def q_learning_nchain5(steps=600, batch=64, gamma=0.9, seed=0):
+    """Tabular Q-learning on the batched NChain-5 (positions × RM states), ε-greedy."""
+    torch.manual_seed(seed)
+    env = make_env("NChain-5", batch_size=[batch], max_steps=1000)
+    q = torch.zeros(5, 6, 3)
+    td = env.reset()
+    samples = []
+    for _ in range(steps):
+        pos, u = td["position"], td["rm_state"]
+        greedy = q[pos, u].argmax(-1)
+        action = torch.where(torch.rand(batch) < 0.3, torch.randint(3, (batch,)), greedy)
+        out = env.step(td.set("action", action))
+        nxt = out["next"]
+        target = nxt["reward"].squeeze(-1) + gamma * (~nxt["terminated"].squeeze(-1)) * q[nxt["position"], nxt["rm_state"]].max(-1).values
+        q[pos, u, action] += 0.5 * (target - q[pos, u, action])
+        samples.append(td.select("position", "used_steps", "rm_state").clone())
+        td = env.step_mdp(out)
+        td = env.reset(td.set("_reset", nxt["done"])) if nxt["done"].any() else td
+    data = torch.stack(samples[-200:], 0)
+    return q, data
+
+
+def test_learned_potentials_on_nchain5_match_the_exact_product_values():
+    q, data = q_learning_nchain5()
+    rm = load_rm("NChain-5")
+    learned = potentials_from_rollout(data, lambda td: q[td["position"], td["rm_state"]].max(-1).values, rm, gamma=0.9)
+    exact = potentials_from_rollout(data, ProductValues(make_env("NChain-5", max_steps=1000), 0.9).value_of, rm, gamma=0.9)
+    assert learned.unvisited == [5] and exact.unvisited == [5]  # the terminal state is never a root sample
+    for s in range(5):
+        assert learned.as_dict()[s] == pytest.approx(exact.as_dict()[s], abs=0.01)  # stated tolerance: 0.01
+    assert torch.equal(learned.counts, exact.counts)
+
+
+def test_unvisited_states_are_reported_not_zero():
+    rm = load_rm("NChain-5")
+    from tensordict import TensorDict
+
+    data = TensorDict({"rm_state": torch.tensor([0, 0, 1])}, batch_size=[3])
+    pots = potentials_from_rollout(data, lambda td: torch.tensor([1.0, 3.0, 5.0]), rm, gamma=0.9)
+    assert pots.as_dict()[0] == 2.0 and pots.as_dict()[1] == 5.0
+    assert pots.unvisited == [2, 3, 4, 5] and math.isnan(pots.as_dict()[2])
+    with pytest.raises(RewardTableError, match=r"target state 2 maps to source state 2, which has no potential"):
+        translate(pots, match(rm, load_rm("NChain-9")), load_rm("NChain-9"), gamma=0.9)
+
+
+# ---------------------------------------------------------------- translation (Eq. 7, 8, 9)
+def discounted(values, gamma):
+    return sum(gamma**t * v for t, v in enumerate(values))
+
+
+@pytest.mark.parametrize(("source", "target"), [("NChain-F", "SparseAnt"), ("NChain-5", "NChain-9"), ("TextSign", "SignWithTrap")])
+def test_eq8_translated_sums_equal_the_source_sums_along_mapped_trajectories(source, target):
+    src, tgt = load_rm(source), load_rm(target)
+    gamma = 0.9
+    pots = machine_values(src, gamma)
+    found = match(src, tgt)
+    table = translate(pots, found, tgt, gamma=gamma, scale=2.0)
+    compiled = tgt.compile()
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        u = torch.tensor(tgt.initial_index)
+        rewards, states = [], [tgt.initial_state]
+        for _ in range(30):
+            labels = torch.rand(len(tgt.propositions), generator=gen) < 0.3
+            u_next, t = compiled.step(u, labels)
+            ended = bool(compiled.terminal[u_next])
+            rewards.append(float(table.reward(u, u_next, t, torch.tensor(ended))))
+            states.append(tgt.states[int(u_next)])
+            u = u_next
+            if ended:
+                break
+        phi = pots.as_dict()
+        mapped = [found.state_map[s] for s in states]
+        if any(m is None for m in mapped):  # left the map (the trap): the target's own rewards apply (Eq. 9)
+            assert rewards[-1] == pytest.approx(RewardTable.from_machine(tgt).constant_coef[int(t)].item())
+            continue
+        end = 0.0 if ended else gamma ** (len(states) - 1) * phi[mapped[-1]]
+        assert discounted(rewards, gamma) == pytest.approx(2.0 * (end - phi[mapped[0]]), rel=1e-5, abs=1e-4)
+
+
+def test_translated_table_runs_in_the_target_env():
+    from torchrl.envs.utils import check_env_specs
+
+    from torchrl_nrt.transforms import RewardMachineReward
+
+    src, tgt = load_rm("NChain-5"), load_rm("NChain-9")
+    table = translate(machine_values(src, 0.9), match(src, tgt), tgt, gamma=0.9)
+    env = make_env("NChain-9")
+    env.append_transform(RewardMachineReward(table))
+    check_env_specs(env, break_when_any_done="both")
+    actions = iter([0, 0, 0, 0, 2])
+    data = env.rollout(5, lambda td: td.set("action", torch.tensor(next(actions))))
+    shaped = data["next", "shaped_reward"].squeeze(-1)
+    # with φ = V of the source machine, staying costs (γ - 1)φ and advancing along the optimal path pays 0
+    assert shaped[0].item() == pytest.approx((0.9 - 1) * 0.81)
+    assert shaped[1].item() == pytest.approx(0.0, abs=1e-6)
+    # the grab ends the episode: the env's reward minus φ(b) = 1
+    assert shaped[-1].item() == pytest.approx(data["next", "reward"][-1].item() - 1.0)
+
+
+# ---------------------------------------------------------------- artifact and CLI
+def test_artifact_round_trip_and_errors(tmp_path):
+    art = SourceArtifact.from_potentials(machine_values(load_rm("NChain-F"), 0.9), {"env": "NChain-F"})
+    back = SourceArtifact.load(art.save(tmp_path / "a.json"))
+    assert back.rm == art.rm and back.potentials == pytest.approx(art.potentials) and back.provenance == {"env": "NChain-F"}
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "torchrl_nrt.source/1", "machine": "0\n[1]\n", "gamma": 0.9}))
+    with pytest.raises(NRTError, match=r"bad\.json: missing key 'potentials'"):
+        SourceArtifact.load(bad)
+    bad.write_text("{not json")
+    with pytest.raises(NRTError, match=r"bad\.json: not JSON"):
+        SourceArtifact.load(bad)
+    bad.write_text(json.dumps({"format": "something/9"}))
+    with pytest.raises(NRTError, match=r"not a source artifact \(format 'something/9'"):
+        SourceArtifact.load(bad)
+
+
+def nrt(*args):
+    return subprocess.run([sys.executable, "-m", "torchrl_nrt.cli", *args], capture_output=True, text=True, timeout=120)
+
+
+def machine_file(name):
+    from importlib import resources
+
+    from torchrl_nrt.envs import _MACHINES
+
+    return str(resources.files("torchrl_nrt.envs") / "machines" / _MACHINES[name])
+
+
+def test_cli_match_json_and_failure():
+    ok = nrt("match", machine_file("NChain-F"), machine_file("SparseAnt"), "--json")
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout) == {
+        "kind": "homomorphic",
+        "state_map": {"0": 0, "1": 1, "2": 2, "3": 3, "4": 4, "5": 6},
+        "proposition_map": {"a": "F", "c": "A", "e": "B", "f": "C", "g": "D"},
+        "score": 1.0,
+    }
+    fail = nrt("match", machine_file("NChain-5"), machine_file("SparseAnt"))
+    assert fail.returncode == 1 and "no isomorphic or homomorphic match" in fail.stderr
+    approx = nrt("match", machine_file("NChain-5"), machine_file("SparseAnt"), "--json", "--approximate")
+    assert json.loads(approx.stdout)["kind"] == "approximate"
+
+
+def test_cli_translate_writes_a_table(tmp_path):
+    art = SourceArtifact.from_potentials(machine_values(load_rm("NChain-F"), 0.9), {"env": "NChain-F"}).save(tmp_path / "s.json")
+    out = tmp_path / "t.json"
+    result = nrt("translate", "--source", str(art), "--target", machine_file("SparseHalfCheetah"), "-o", str(out), "--scale", "0.5")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    table = RewardTable.from_json(data)
+    assert table.potentials.tolist()[5] == 0.0 and table.potentials[4].item() == pytest.approx(0.5 * 900.0)
+    assert data["match"]["kind"] == "homomorphic"
