@@ -204,7 +204,8 @@ def test_learned_potentials_on_nchain5_match_the_exact_product_values():
     rm = load_rm("NChain-5")
     learned = potentials_from_rollout(data, lambda td: q[td["position"], td["rm_state"]].max(-1).values, rm, gamma=0.9)
     exact = potentials_from_rollout(data, ProductValues(make_env("NChain-5", max_steps=1000), 0.9).value_of, rm, gamma=0.9)
-    assert learned.unvisited == [5] and exact.unvisited == [5]  # the terminal state is never a root sample
+    assert learned.unvisited == [] and exact.unvisited == []  # the terminal state (never a root sample) gets 0
+    assert learned.as_dict()[5] == 0.0
     for s in range(5):
         assert learned.as_dict()[s] == pytest.approx(exact.as_dict()[s], abs=0.01)  # stated tolerance: 0.01
     assert torch.equal(learned.counts, exact.counts)
@@ -217,7 +218,7 @@ def test_unvisited_states_are_reported_not_zero():
     data = TensorDict({"rm_state": torch.tensor([0, 0, 1])}, batch_size=[3])
     pots = potentials_from_rollout(data, lambda td: torch.tensor([1.0, 3.0, 5.0]), rm, gamma=0.9)
     assert pots.as_dict()[0] == 2.0 and pots.as_dict()[1] == 5.0
-    assert pots.unvisited == [2, 3, 4, 5] and math.isnan(pots.as_dict()[2])
+    assert pots.unvisited == [2, 3, 4] and math.isnan(pots.as_dict()[2]) and pots.as_dict()[5] == 0.0
     with pytest.raises(RewardTableError, match=r"target state 2 maps to source state 2, which has no potential"):
         translate(pots, match(rm, load_rm("NChain-9")), load_rm("NChain-9"), gamma=0.9)
 
@@ -330,3 +331,27 @@ def test_cli_translate_writes_a_table(tmp_path):
     table = RewardTable.from_json(data)
     assert table.potentials.tolist()[5] == 0.0 and table.potentials[4].item() == pytest.approx(0.5 * 900.0)
     assert data["match"]["kind"] == "homomorphic"
+
+
+@pytest.mark.parametrize("name", ["NChain-5", "NChain-F", "TextSign", "SignWithTrap"])
+def test_shipped_source_artifacts(name):
+    from torchrl_nrt.envs import load_source
+
+    art = load_source(name)
+    assert art.rm == load_rm(name)
+    assert art.provenance["env"] == name and art.provenance["greedy_return"] > 0
+    assert not any(math.isnan(v) for v in art.potentials.values())
+    # potentials grow toward the goal along the task's main path (Eq. 5: φ grows with V)
+    path = {"NChain-5": [0, 1, 2], "NChain-F": [0, 1, 2, 3, 4, 5], "TextSign": [0, 1, 2], "SignWithTrap": [0, 1, 2]}[name]
+    values = [art.potentials[s] for s in path]
+    assert values == sorted(values)
+
+
+def test_learned_nchain5_potentials_are_close_to_exact():
+    from torchrl_nrt.envs import load_source
+
+    art = load_source("NChain-5")
+    exact = ProductValues(make_env("NChain-5", max_steps=100), 0.9).potentials().as_dict()
+    for s in range(5):
+        # learned with the time-dependent reward 1 - used/100, exact with the first step's reward
+        assert art.potentials[s] == pytest.approx(exact[s], abs=0.03)

@@ -15,13 +15,17 @@ Examples:
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 from importlib import resources
 
 from torchrl_nrt.envs.registry import Built, list_envs, make_env, register
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
 
-__all__ = ["Built", "list_envs", "load_rm", "machine_names", "make_env", "register"]
+if TYPE_CHECKING:
+    from torchrl_nrt.translation.artifact import SourceArtifact
+
+__all__ = ["Built", "list_envs", "load_rm", "load_source", "machine_names", "make_env", "register", "source_names"]
 
 # env name -> machine file in torchrl_nrt/envs/machines
 _MACHINES = {
@@ -65,9 +69,25 @@ def load_rm(name: str) -> RewardMachine:
     return RewardMachine.from_text(text, source=f"torchrl_nrt/envs/machines/{file}", exclusive=_EXCLUSIVE.get(file, ()), strict=True)
 
 
+def source_names() -> list[str]:
+    """The source tasks with a shipped source artifact (made by ``recipes/train_source.py``)."""
+    folder = resources.files("torchrl_nrt.envs") / "sources"
+    return sorted(p.name.removesuffix(".json") for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def load_source(name: str) -> SourceArtifact:
+    """The shipped source artifact of source task ``name`` (machine, Eq. 5 potentials, γ, provenance).
+
+    Raises:
+        NRTError: for a task without a shipped artifact.
+    """
+    from torchrl_nrt.translation.artifact import SourceArtifact
+
+    if name not in source_names():
+        raise NRTError(f"no source artifact is shipped for {name!r}; shipped: {source_names()!r}")
+    with resources.as_file(resources.files("torchrl_nrt.envs") / "sources" / f"{name}.json") as path:
+        return SourceArtifact.load(path)
+
+
 for _module in _ENV_MODULES:
-    try:
-        importlib.import_module(f"torchrl_nrt.envs.{_module}")
-    except ModuleNotFoundError as err:  # a module not written yet; the others still register
-        if err.name != f"torchrl_nrt.envs.{_module}":
-            raise
+    importlib.import_module(f"torchrl_nrt.envs.{_module}")

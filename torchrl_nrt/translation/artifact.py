@@ -62,6 +62,7 @@ class SourceArtifact:
             "format": FORMAT,
             "machine": self.rm.to_text(),
             "propositions": list(self.rm.propositions),
+            "exclusive": [sorted(group) for group in self.rm.exclusive],
             "gamma": self.gamma,
             "potentials": {str(s): (None if math.isnan(v) else v) for s, v in self.potentials.items()},
             "provenance": self.provenance,
@@ -93,7 +94,12 @@ class SourceArtifact:
             if key not in data:
                 raise NRTError(f"{path}: missing key {key!r}")
         try:
-            rm = RewardMachine.from_text(data["machine"], source=f"{path}:machine", propositions=data.get("propositions"))
+            rm = RewardMachine.from_text(
+                data["machine"],
+                source=f"{path}:machine",
+                propositions=data.get("propositions"),
+                exclusive=data.get("exclusive", ()),
+            )
         except RewardMachineError as err:
             raise NRTError(f"{path}: bad machine: {err}") from None
         try:

@@ -5,8 +5,9 @@ Sign convention (paper Eq. 4–5): a state's potential grows with the value of b
 ``−V``; we do not.)
 
 * :func:`potentials_from_rollout`: Eq. 5 from collected data and any value function: the mean of
-  ``V(s, u)`` over the visited steps whose RM state is ``u``. States never visited are reported in
-  :attr:`Potentials.unvisited` and hold NaN, never a silent 0.
+  ``V(s, u)`` over the visited steps whose RM state is ``u``. Non-terminal states never visited are
+  reported in :attr:`Potentials.unvisited` and hold NaN, never a silent 0; a terminal state with no
+  sample gets 0 (the value once the task has ended).
 * :func:`machine_values`: value iteration over the machine alone (the agent may fire any edge of
   its state): ``V(u) = max_e [r_e + γ V(u_e)]``, ``V = 0`` at terminal states; non-constant edge
   rewards (``RewardControl()``…) count as 0.
@@ -101,6 +102,8 @@ def potentials_from_rollout(
     sums = torch.zeros(n, dtype=torch.float64).index_add_(0, u.cpu(), v.cpu())
     counts = torch.zeros(n, dtype=torch.int64).index_add_(0, u.cpu(), torch.ones_like(u.cpu()))
     values = torch.where(counts > 0, sums / counts.clamp(min=1), torch.nan)
+    terminal = torch.tensor([s in rm.terminal_states for s in rm.states])
+    values = torch.where(terminal & (counts == 0), 0.0, values)  # V = 0 once the task has ended
     return Potentials(rm, values.to(torch.float32), counts, gamma)
 
 
