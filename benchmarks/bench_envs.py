@@ -1,9 +1,9 @@
 """Env-steps per second of the shipped envs, with and without the RM transforms.
 
 For the tensor envs (NChain-5, NChain-F, TextSign, SignWithTrap) at batch sizes 1, 256 and 4096,
-and for the gymnasium/dm-control envs at batch 1: a rollout of ``--steps`` steps with uniformly
-random actions and partial resets (``break_when_any_done=False``), best of ``--repeats`` after a
-warm-up. "bare" is ``make_env(name, rm_transforms=False)``; "RM" adds the labeler and RM state
+and for the gymnasium/dm-control envs at batch 1: ``--steps`` calls of ``step_and_maybe_reset``
+(what TorchRL's collectors call, partial resets included) with uniformly random actions, the data
+not stored, best of ``--repeats`` after a warm-up. "bare" is ``make_env(name, rm_transforms=False)``; "RM" adds the labeler and RM state
 transform (``make_env(name)``); the ratio is bare/RM time per step. The project target for the
 tensor envs: >= 1M env-steps/s at batch 4096 on 2 cores. No assertion is made on timings.
 
@@ -55,11 +55,17 @@ def random_policy(env: EnvBase):
 def steps_per_second(env: EnvBase, steps: int, repeats: int) -> float:
     """Env-steps per second (batch × steps / wall time), best of ``repeats`` after a warm-up."""
     policy = random_policy(env)
-    env.rollout(min(steps, 50), policy, break_when_any_done=False)
+
+    def run(n: int) -> None:
+        td = env.reset()
+        for _ in range(n):
+            _, td = env.step_and_maybe_reset(policy(td))
+
+    run(min(steps, 50))
     best = float("inf")
     for _ in range(repeats):
         start = time.perf_counter()
-        env.rollout(steps, policy, break_when_any_done=False)
+        run(steps)
         best = min(best, time.perf_counter() - start)
     return max(env.batch_size.numel(), 1) * steps / best
 
