@@ -355,3 +355,10 @@ def test_learned_nchain5_potentials_are_close_to_exact():
     for s in range(5):
         # learned with the time-dependent reward 1 - used/100, exact with the first step's reward
         assert art.potentials[s] == pytest.approx(exact[s], abs=0.03)
+
+
+def test_cli_draw_with_match(tmp_path):
+    out = tmp_path / "m.png"
+    result = nrt("draw", machine_file("NChain-F"), "--match", machine_file("SparseAnt"), "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20_000

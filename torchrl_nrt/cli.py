@@ -3,7 +3,7 @@
 Usage::
 
     nrt check FILE [--strict] [--json] [--propositions a,b,c] [--exclusive a,c ...]
-    nrt draw FILE -o OUT.png
+    nrt draw FILE -o OUT.png [--match TARGET [--approximate]]
     nrt match SOURCE TARGET [--json] [--approximate]
     nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--gamma G] [--scale S] [--approximate]
 
@@ -62,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     draw = sub.add_parser("draw", help="draw a machine to an image file")
     machine_args(draw)
     draw.add_argument("-o", "--output", required=True, help="output image (.png, .svg, .pdf)")
+    draw.add_argument("--match", metavar="TARGET", default=None, help="also draw TARGET below FILE, with the match")
+    draw.add_argument("--approximate", action="store_true", help="with --match: fall back to an approximate map")
     matcher = sub.add_parser("match", help="match a source machine to a target machine")
     matcher.add_argument("source", help="the source machine (.rm)")
     matcher.add_argument("target", help="the target machine (.rm)")
@@ -116,8 +118,15 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _draw(args: argparse.Namespace) -> int:
-    out = _load(args).draw(args.output)
-    print(out)
+    if args.match is None:
+        print(_load(args).draw(args.output))
+        return 0
+    from torchrl_nrt.rm.graph import draw_match
+    from torchrl_nrt.translation import match
+
+    source, target = _load(args), _read(args.match)
+    found = match(source, target, approximate=args.approximate)
+    print(draw_match(source, target, found.state_map, args.output, title=f"{found.kind} match (score {found.score})"))
     return 0
 
 

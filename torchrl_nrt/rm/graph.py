@@ -22,7 +22,7 @@ import networkx as nx
 if TYPE_CHECKING:
     from torchrl_nrt.rm.machine import RewardMachine
 
-__all__ = ["draw", "to_networkx"]
+__all__ = ["draw", "draw_match", "to_networkx"]
 
 
 def to_networkx(rm: RewardMachine) -> nx.MultiDiGraph:
@@ -118,20 +118,38 @@ def draw(rm: RewardMachine, path: str | PathLike[str], *, title: str | None = No
     Returns:
         The path written.
     """
+    import matplotlib.pyplot as plt
+
+    columns = max(_depths(rm).values()) + 1
+    dpi = 130
+    fig, ax = _figure(plt, 1, columns, dpi)
+    _draw_on(ax, rm, title if title is not None else rm.source, dpi)
+    out = Path(path)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
+def _figure(plt: object, rows: int, columns: int, dpi: int) -> tuple[object, object]:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    return plt.subplots(rows, 1, figsize=(max(6.0, 2.6 * columns), 5.5 * rows), dpi=dpi)  # type: ignore[attr-defined]
 
+
+def _layout(rm: RewardMachine) -> tuple[nx.DiGraph, dict[int, object], int]:
     depth = _depths(rm)
     simple = nx.DiGraph()
     for state in rm.states:
         simple.add_node(state, layer=depth[state])
     simple.add_edges_from((e.source, e.target) for e in rm.edges)
     pos = nx.multipartite_layout(simple, subset_key="layer", align="vertical", scale=1.0)
-    columns = max(depth.values()) + 1
-    dpi = 130
-    fig, ax = plt.subplots(figsize=(max(6.0, 2.6 * columns), 5.5), dpi=dpi)
+    return simple, pos, max(depth.values()) + 1
+
+
+def _draw_on(ax: object, rm: RewardMachine, title: str, dpi: int) -> dict[int, object]:
+    """Draws ``rm`` on ``ax``; returns the node positions (data coordinates)."""
+    simple, pos, columns = _layout(rm)
     _set_limits(ax, pos, columns)
     colors = ["#b7e4a7" if s == rm.initial_state else "#f7c6c6" if s in rm.terminal_states else "#dde6f5" for s in simple]
     nx.draw_networkx_nodes(simple, pos, ax=ax, node_size=_NODE_SIZE, node_color=colors, edgecolors="black", linewidths=1.5)
@@ -167,8 +185,45 @@ def draw(rm: RewardMachine, path: str | PathLike[str], *, title: str | None = No
     start = {"xycoords": "figure pixels", "textcoords": "figure pixels"}
     ax.annotate("", xy=(x0 - radius, y0), xytext=(x0 - 3.2 * radius, y0), arrowprops={"arrowstyle": "-|>", "lw": 1.5}, **start)
     ax.annotate("start", (x0 - 3.3 * radius, y0), ha="right", va="center", fontsize=9, **start)
-    ax.set_title(title if title is not None else rm.source, fontsize=11)
+    ax.set_title(title, fontsize=11)
     ax.axis("off")
+    return pos
+
+
+def draw_match(
+    source: RewardMachine,
+    target: RewardMachine,
+    state_map: dict[int, int | None],
+    path: str | PathLike[str],
+    *,
+    title: str | None = None,
+) -> Path:
+    """Draws the source machine above the target machine, with a dashed line per mapped state pair.
+
+    Args:
+        source: the source machine (top).
+        target: the target machine (bottom).
+        state_map: target state → source state (``None``: unmapped), as a match gives it.
+        path: output file.
+        title: text above the picture.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import ConnectionPatch
+
+    columns = max(max(_depths(source).values()), max(_depths(target).values())) + 1
+    dpi = 130
+    fig, (top, bottom) = _figure(plt, 2, columns, dpi)
+    pos_s = _draw_on(top, source, f"source: {source.source}", dpi)
+    pos_t = _draw_on(bottom, target, f"target: {target.source}", dpi)
+    for t, s in state_map.items():
+        if s is None:
+            continue
+        line = ConnectionPatch(
+            pos_t[t], pos_s[s], coordsA="data", coordsB="data", axesA=bottom, axesB=top, ls="--", color="0.45", lw=1.0
+        )
+        fig.add_artist(line)
+    if title:
+        fig.suptitle(title)
     out = Path(path)
     fig.savefig(out, dpi=dpi)
     plt.close(fig)
