@@ -1,8 +1,11 @@
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 RECIPES = Path(__file__).resolve().parent.parent / "recipes"
 
@@ -16,3 +19,54 @@ def test_demo_walks_the_machine_to_the_goal():
     visited = [int(line.split()[2]) for line in lines if line[:5].strip().isdigit()]
     assert visited[1:] == [1, 2, 3, 4, 5]  # every checkpoint, in order, then the goal
     assert "final RM state: 5, terminated: True" in result.stdout
+
+
+TINY = [
+    "collector.total_frames=1024",
+    "collector.frames_per_batch=512",
+    "eval.interval=512",
+    "eval.episodes=1",
+    "env.max_steps=50",
+    "loss.ppo_epochs=1",
+    "logger.backend=csv",
+]
+
+
+@pytest.mark.parametrize("variant", ["ppo", "ppo-nrt-rm-reward"])
+def test_ppo_ant_smoke(tmp_path, variant):
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "ppo_ant.py"), f"variant={variant}", f"logger.dir={tmp_path}", *TINY],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    run = tmp_path / f"SparseAnt-{variant}-s0"
+    rows = [json.loads(line) for line in (run / "results.jsonl").read_text().splitlines()]
+    assert [r["frames"] for r in rows] == [512, 1024]
+    assert set(rows[0]) == {"task", "variant", "seed", "frames", "eval_success_rate", "eval_return"}
+    assert (run / "checkpoint.pt").exists() and (run / "learning_curve.png").exists()
+    scalars = run / f"SparseAnt-{variant}-s0" / "scalars"
+    assert (scalars / "eval" / "success_rate.csv").exists() and (scalars / "rm" / "coverage.csv").exists()
+
+
+def test_train_source_writes_an_artifact(tmp_path):
+    out = tmp_path / "nchain5.json"
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "train_source.py"), "--env", "NChain-5", "--frames", "20000", "--num-envs", "64", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    from torchrl_nrt.translation.artifact import SourceArtifact
+
+    art = SourceArtifact.load(out)
+    assert art.provenance["frames"] == 20000 and art.provenance["env"] == "NChain-5"
+
+
+def test_compare_a22_runs(tmp_path):
+    out = tmp_path / "a22.md"
+    result = subprocess.run([sys.executable, str(RECIPES / "compare_a22.py"), "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "φ(2) > φ(1) > φ(0) > φ(3) > φ(4)" in out.read_text()

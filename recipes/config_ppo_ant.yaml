@@ -1,0 +1,56 @@
+# PPO on a sparse MuJoCo target with reward translated from the NChain-F source (paper 5.2, Fig. 7/13).
+# Override any key on the command line as section.key=value, e.g.
+#   python recipes/ppo_ant.py variant=ppo env.name=SparseHalfCheetah collector.total_frames=200000 seed=1
+
+variant: ppo-nrt-reward      # ppo | ppo-rm | ppo-nrt-reward | ppo-nrt-rm-reward (the paper's ablation)
+seed: 0                      # torch and env seed
+
+env:
+  name: SparseAnt            # SparseAnt | SparseHalfCheetah | SparseHopper | SparseCheetahDMC
+  max_steps: 1000            # episode limit (truncation)
+  control_penalty: true      # add the control cost to the sparse reward every step
+  checkpoints: null          # null: the env's defaults (see torchrl_nrt/envs/mujoco.py); else four x positions
+  goal: null                 # null: the env's default goal x
+
+nrt:
+  source: NChain-F           # the shipped source artifact (torchrl_nrt.envs.load_source), or a path to one
+  gamma: null                # shaping discount γ_R; null: the source's γ
+  scale: 1.0                 # factor on the translated potentials
+  approximate: false         # allow an approximate machine match when no exact one exists
+
+collector:
+  frames_per_batch: 2048     # frames per PPO iteration
+  total_frames: 1000000      # training frames
+  num_workers: 1             # >1: a MultiSyncCollector with one env per worker process
+
+loss:
+  gamma: 0.99                # agent discount
+  gae_lambda: 0.95
+  clip_epsilon: 0.2
+  critic_coeff: 0.25
+  entropy_coeff: 0.0
+  loss_critic_type: l2
+  ppo_epochs: 10
+  mini_batch_size: 64
+
+optim:
+  lr: 0.0003
+  anneal_lr: true            # linear decay to 0 over the run
+  max_grad_norm: 0.5
+
+model:
+  hidden: [64, 64]           # MLP sizes of actor and critic (tanh)
+
+eval:
+  interval: 51200            # frames between evaluations
+  episodes: 3                # deterministic evaluation episodes each time
+
+logger:
+  backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)
+  project: torchrl_nrt
+  exp_name: null             # null: <env>-<variant>-s<seed>
+  dir: outputs               # logs, checkpoints and results.jsonl go under <dir>/<exp_name>/
+
+checkpoint:
+  every: 102400              # frames between checkpoints (0: only at the end)
+  resume: null               # path of a checkpoint to resume from

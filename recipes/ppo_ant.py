@@ -1,0 +1,195 @@
+"""PPO on sparse Ant (or HalfCheetah, Hopper, DMC cheetah) with reward translated from NChain-F.
+
+The whole NRT pipeline (paper 5.2): the shipped NChain-F source artifact (machine + Eq. 5
+potentials), graph matching to the target's machine (homomorphic), the translated edge-reward
+table (Eq. 7/9), PPO on ``reward + δ`` (Eq. 3), deterministic evaluation of the success rate (the
+accepting RM state reached) and the true task return, checkpoints, a results file and a plot.
+
+``variant`` selects the paper's ablation: ``ppo`` (sparse reward only), ``ppo-rm`` (RM state in the
+observation), ``ppo-nrt-reward`` (translated reward), ``ppo-nrt-rm-reward`` (both).
+
+Run::
+
+    python recipes/ppo_ant.py                                   # the defaults in config_ppo_ant.yaml
+    python recipes/ppo_ant.py variant=ppo env.name=SparseHalfCheetah seed=1 logger.backend=csv
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+import time
+from pathlib import Path
+
+import torch
+import tqdm
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+from torchrl.record.loggers import get_logger
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
+    accepting_indices,
+    append_result,
+    evaluate,
+    load_config,
+    make_models,
+    make_target_env,
+    observation_stats,
+    train_metrics,
+    translated_table,
+    uses_translation,
+)
+from plot_results import plot_runs  # noqa: E402
+
+from torchrl_nrt.envs import load_rm  # noqa: E402
+
+CONFIG = Path(__file__).resolve().parent / "config_ppo_ant.yaml"
+
+
+def main(argv: list[str]) -> None:
+    cfg = load_config(CONFIG, argv)
+    torch.manual_seed(cfg.seed)
+    exp_name = cfg.logger.exp_name or f"{cfg.env.name}-{cfg.variant}-s{cfg.seed}"
+    run_dir = Path(cfg.logger.dir) / exp_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+    # ---------------------------------------------------------------- reward translation
+    table, facts = translated_table(cfg) if uses_translation(cfg.variant) else (None, {})
+    if facts:
+        print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
+
+    # ---------------------------------------------------------------- envs
+    stats = observation_stats(cfg, cfg.seed)
+    make_train_env = functools.partial(make_target_env, cfg, table, stats, cfg.seed)
+    train_env = make_train_env()
+    eval_env = make_target_env(cfg, table, stats, cfg.seed + 10_000)
+    accepting = accepting_indices(cfg)
+    num_states = len(load_rm(cfg.env.name).states)
+
+    # ---------------------------------------------------------------- models, loss, optimiser
+    actor, critic = make_models(cfg, train_env)
+    advantage = GAE(gamma=cfg.loss.gamma, lmbda=cfg.loss.gae_lambda, value_network=critic, average_gae=False)
+    loss_module = ClipPPOLoss(
+        actor,
+        critic,
+        clip_epsilon=cfg.loss.clip_epsilon,
+        entropy_coeff=cfg.loss.entropy_coeff,
+        critic_coeff=cfg.loss.critic_coeff,
+        loss_critic_type=cfg.loss.loss_critic_type,
+        normalize_advantage=True,
+    )
+    if table is not None:  # train on the translated reward; "reward" stays the task's for logging
+        advantage.set_keys(reward="shaped_reward")
+        loss_module.set_keys(reward="shaped_reward")
+    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=1e-5)
+
+    # ---------------------------------------------------------------- resume
+    frames = 0
+    if cfg.checkpoint.resume:
+        state = torch.load(cfg.checkpoint.resume, weights_only=False)
+        loss_module.load_state_dict(state["loss"])
+        optim.load_state_dict(state["optim"])
+        frames = state["frames"]
+        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames")
+
+    # ---------------------------------------------------------------- collector, buffer, logger
+    remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
+    common = {"frames_per_batch": cfg.collector.frames_per_batch, "total_frames": remaining}
+    if cfg.collector.num_workers > 1:
+        collector = MultiSyncCollector([make_train_env] * cfg.collector.num_workers, actor, **common)
+    else:
+        collector = Collector(train_env, actor, auto_register_policy_transforms=False, **common)
+    buffer = ReplayBuffer(
+        storage=LazyTensorStorage(cfg.collector.frames_per_batch),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=cfg.loss.mini_batch_size,
+    )
+    logger = None
+    if cfg.logger.backend:
+        kwargs = {"wandb_kwargs": {"mode": "offline", "project": cfg.logger.project}} if cfg.logger.backend == "wandb" else {}
+        logger = get_logger(cfg.logger.backend, logger_name=str(run_dir), experiment_name=exp_name, **kwargs)
+        logger.log_hparams(dict(cfg))
+    results = run_dir / "results.jsonl"
+    if not cfg.checkpoint.resume and results.exists():
+        results.unlink()  # a fresh run starts a fresh results file; a resumed one appends
+
+    # ---------------------------------------------------------------- training loop
+    num_batches = cfg.collector.frames_per_batch // cfg.loss.mini_batch_size
+    total_updates = (remaining // cfg.collector.frames_per_batch) * cfg.loss.ppo_epochs * num_batches
+    updates, next_eval, next_ckpt = 0, frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
+    visited = torch.zeros(num_states, dtype=torch.bool)
+    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=2.0)
+    start = time.time()
+    for data in collector:
+        frames += data.numel()
+        metrics = train_metrics(data, num_states, accepting, table is not None)
+        visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
+        for _ in range(cfg.loss.ppo_epochs):
+            with torch.no_grad():
+                advantage(data)
+            buffer.extend(data.reshape(-1))
+            for _ in range(num_batches):
+                batch = buffer.sample()
+                out = loss_module(batch)
+                loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                optim.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
+                optim.step()
+                updates += 1
+                if cfg.optim.anneal_lr:
+                    for group in optim.param_groups:
+                        group["lr"] = cfg.optim.lr * max(0.0, 1 - updates / max(total_updates, 1))
+        collector.update_policy_weights_()
+        metrics.update({f"train/{k}": float(v.detach()) for k, v in out.items() if k.startswith("loss_")})
+        metrics["train/lr"] = optim.param_groups[0]["lr"]
+        metrics["time/fps"] = (frames - bar.initial) / max(time.time() - start, 1e-6)
+        metrics["rm/coverage"] = float(visited.float().mean())
+        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
+            metrics.update(evaluate(eval_env, actor, cfg.eval.episodes, accepting))
+            append_result(results, row(cfg, frames, metrics))
+            next_eval += cfg.eval.interval
+        if frames >= next_ckpt:
+            save_checkpoint(run_dir, loss_module, optim, frames)
+            next_ckpt += cfg.checkpoint.every
+        if logger is not None:
+            for key, value in metrics.items():
+                logger.log_scalar(key, value, step=frames)
+        bar.update(data.numel())
+        bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"), rm_cov=metrics["rm/coverage"])
+    bar.close()
+    collector.shutdown()
+
+    # ---------------------------------------------------------------- final evaluation, checkpoint, plot
+    final = evaluate(eval_env, actor, cfg.eval.episodes, accepting)
+    append_result(results, row(cfg, frames, final))
+    save_checkpoint(run_dir, loss_module, optim, frames)
+    picture = plot_runs([results], run_dir / "learning_curve.png", title=exp_name)
+    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.1f} after {frames} frames")
+    print(f"results: {results}; curve: {picture}")
+
+
+def row(cfg, frames: int, metrics: dict) -> dict:
+    """One evaluation row of docs/results/results.json."""
+    return {
+        "task": cfg.env.name,
+        "variant": cfg.variant,
+        "seed": cfg.seed,
+        "frames": frames,
+        "eval_success_rate": metrics["eval/success_rate"],
+        "eval_return": metrics["eval/return"],
+    }
+
+
+def save_checkpoint(run_dir: Path, loss_module: ClipPPOLoss, optim: torch.optim.Optimizer, frames: int) -> Path:
+    """Saves what ``checkpoint.resume`` needs."""
+    path = run_dir / "checkpoint.pt"
+    torch.save({"loss": loss_module.state_dict(), "optim": optim.state_dict(), "frames": frames}, path)
+    return path
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,217 @@
+"""Builders for the PPO recipes: config, translated reward, envs, models, evaluation, logging.
+
+Kept small on purpose: `ppo_ant.py` reads top to bottom and calls these.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.envs import (
+    CatTensors,
+    DoubleToFloat,
+    ExplorationType,
+    ObservationNorm,
+    RewardSum,
+    StepCounter,
+    TransformedEnv,
+    set_exploration_type,
+)
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+
+from torchrl_nrt.envs import load_rm, load_source, make_env
+from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.translation import match
+from torchrl_nrt.translation.artifact import SourceArtifact
+from torchrl_nrt.translation.matching import state_kinds
+from torchrl_nrt.translation.translate import translate
+from torchrl_nrt.transforms import RewardMachineReward, RewardMachineStateObservation
+
+VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
+
+
+class Config(dict):
+    """A nested dict read from YAML, with attribute access (``cfg.env.name``)."""
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            value = self[name]
+        except KeyError:
+            raise AttributeError(f"config has no key {name!r}; keys: {sorted(self)!r}") from None
+        return Config(value) if isinstance(value, dict) else value
+
+
+def load_config(path: Path, overrides: Sequence[str]) -> Config:
+    """The YAML config at ``path`` with ``section.key=value`` overrides (values read as YAML scalars).
+
+    Raises:
+        SystemExit: naming the override, for an unknown key or a malformed override.
+    """
+    cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
+    for item in overrides:
+        if "=" not in item:
+            raise SystemExit(f"override {item!r} is not key=value")
+        dotted, raw = item.split("=", 1)
+        node = cfg
+        *parents, leaf = dotted.split(".")
+        for part in parents:
+            if not isinstance(node.get(part), dict):
+                raise SystemExit(f"override {item!r}: unknown section {part!r}")
+            node = node[part]
+        if leaf not in node:
+            raise SystemExit(f"override {item!r}: unknown key {leaf!r} (known: {sorted(node)!r})")
+        node[leaf] = yaml.safe_load(raw)
+    if cfg["variant"] not in VARIANTS:
+        raise SystemExit(f"variant must be one of {VARIANTS!r}, got {cfg['variant']!r}")
+    return Config(cfg)
+
+
+def uses_rm_observation(variant: str) -> bool:
+    """PPO-RM and PPO-NRT(RM+Reward) see the RM state."""
+    return variant in ("ppo-rm", "ppo-nrt-rm-reward")
+
+
+def uses_translation(variant: str) -> bool:
+    """PPO-NRT(Reward) and PPO-NRT(RM+Reward) train on the translated reward."""
+    return variant in ("ppo-nrt-reward", "ppo-nrt-rm-reward")
+
+
+def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
+    """The target's translated table from the source artifact (Eq. 7/9), and facts to log."""
+    source = cfg.nrt.source
+    artifact = SourceArtifact.load(source) if str(source).endswith(".json") else load_source(source)
+    target = load_rm(cfg.env.name)
+    found = match(artifact.rm, target, approximate=cfg.nrt.approximate)
+    gamma = artifact.gamma if cfg.nrt.gamma is None else cfg.nrt.gamma
+    table = translate(artifact.potentials, found, target, gamma=gamma, scale=cfg.nrt.scale)
+    facts = {"match": found.to_json(), "gamma_R": gamma, "potentials": table.potentials.tolist()}
+    return table, facts
+
+
+def env_options(cfg: Config) -> dict[str, Any]:
+    """The target env's options from the config."""
+    options: dict[str, Any] = {"max_steps": cfg.env.max_steps, "control_penalty": cfg.env.control_penalty}
+    if cfg.env.checkpoints is not None:
+        options["checkpoints"] = tuple(cfg.env.checkpoints)
+    if cfg.env.goal is not None:
+        options["goal"] = cfg.env.goal
+    return options
+
+
+def make_target_env(
+    cfg: Config, table: RewardTable | None, obs_stats: tuple[torch.Tensor, torch.Tensor] | None, seed: int
+) -> TransformedEnv:
+    """The target env with the variant's transforms: normalised observation, RM observation, translated reward."""
+    env = make_env(cfg.env.name, seed=seed, **env_options(cfg))
+    rm = load_rm(cfg.env.name)
+    env.append_transform(DoubleToFloat(in_keys=["observation"]))
+    norm = ObservationNorm(in_keys=["observation"], standard_normal=True)
+    env.append_transform(norm)
+    if obs_stats is not None:
+        norm.loc, norm.scale = obs_stats[0].clone(), obs_stats[1].clone()
+    if uses_rm_observation(cfg.variant):
+        env.append_transform(RewardMachineStateObservation(rm))
+        env.append_transform(CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False))
+    if table is not None:
+        env.append_transform(RewardMachineReward(table))  # "shaped_reward" = reward + δ (Eq. 3)
+    env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
+    env.append_transform(StepCounter())
+    return env
+
+
+def observation_stats(cfg: Config, seed: int, steps: int = 1000) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and std of the observation under random actions, for a fixed normalisation shared by all envs."""
+    env = make_env(cfg.env.name, seed=seed, rm_transforms=False, **env_options(cfg))
+    env.append_transform(DoubleToFloat(in_keys=["observation"]))
+    obs = env.rollout(steps, break_when_any_done=False)["next", "observation"]
+    env.close()
+    return obs.mean(0), obs.std(0).clamp_min(1e-4)
+
+
+def policy_key(cfg: Config) -> str:
+    """The entry the networks read."""
+    return "policy_observation" if uses_rm_observation(cfg.variant) else "observation"
+
+
+def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, ValueOperator]:
+    """Tanh-normal actor and value critic, MLPs with orthogonal init (as TorchRL's MuJoCo PPO recipe)."""
+    key = policy_key(cfg)
+    n_obs = env.observation_spec[key].shape[-1]
+    action_spec = env.full_action_spec["action"]
+    n_act = action_spec.shape[-1]
+    hidden = list(cfg.model.hidden)
+    actor_net = nn.Sequential(
+        MLP(in_features=n_obs, out_features=2 * n_act, num_cells=hidden, activation_class=nn.Tanh),
+        NormalParamExtractor(scale_mapping="biased_softplus_1.0"),
+    )
+    critic_net = MLP(in_features=n_obs, out_features=1, num_cells=hidden, activation_class=nn.Tanh)
+    for net, gain in ((actor_net, 1.0), (critic_net, 0.01)):
+        for layer in net.modules():
+            if isinstance(layer, nn.Linear):
+                nn.init.orthogonal_(layer.weight, gain)
+                layer.bias.data.zero_()
+    actor = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=[key], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=True,
+    )
+    critic = ValueOperator(critic_net, in_keys=[key])
+    return actor, critic
+
+
+def accepting_indices(cfg: Config) -> list[int]:
+    """State indices of the target machine's accepting states."""
+    rm = load_rm(cfg.env.name)
+    return [rm.state_index(s) for s, kind in state_kinds(rm).items() if kind == "accepting"]
+
+
+def evaluate(env: TransformedEnv, actor: ProbabilisticActor, episodes: int, accepting: list[int]) -> dict[str, float]:
+    """Deterministic episodes: success rate (accepting RM state reached) and the true task return."""
+    successes, returns = [], []
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        for _ in range(episodes):
+            data = env.rollout(10_000, actor, break_when_any_done=True)
+            final = int(data["next", "rm_state"][-1])
+            successes.append(float(final in accepting))
+            returns.append(float(data["next", "reward"].sum()))
+    return {"eval/success_rate": sum(successes) / episodes, "eval/return": sum(returns) / episodes}
+
+
+def train_metrics(data: Any, num_states: int, accepting: list[int], shaped: bool) -> dict[str, float]:
+    """Per-batch metrics: finished episodes' return and success, RM state visits, mean shaping term."""
+    nxt = data["next"]
+    done = nxt["done"].squeeze(-1)
+    out: dict[str, float] = {}
+    if done.any():
+        out["train/episode_reward"] = float(nxt["episode_reward"][done].mean())
+        final = nxt["rm_state"][done]
+        out["train/success_rate"] = float(torch.isin(final, torch.tensor(accepting)).float().mean())
+    visits = torch.bincount(nxt["rm_state"].reshape(-1), minlength=num_states)
+    for u, count in enumerate(visits.tolist()):
+        out[f"rm/visits_u{u}"] = float(count)
+    if shaped:
+        out["rm/shaping_reward"] = float((nxt["shaped_reward"] - nxt["reward"]).mean())
+    return out
+
+
+def append_result(path: Path, row: dict[str, Any]) -> None:
+    """Appends one evaluation row (JSON lines) to ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a", encoding="utf-8") as f:
+        f.write(json.dumps(row) + "\n")
+
+
+def finite(value: float) -> float:
+    """``value``, or 0.0 when it is NaN (a metric of an empty batch)."""
+    return 0.0 if math.isnan(value) else value
