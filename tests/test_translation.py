@@ -362,3 +362,33 @@ def test_cli_draw_with_match(tmp_path):
     result = nrt("draw", machine_file("NChain-F"), "--match", machine_file("SparseAnt"), "-o", str(out))
     assert result.returncode == 0, result.stderr
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20_000
+
+
+def subdivided(rm, seed):
+    """``rm`` with one edge ``u -> v`` (``u != v``) split into ``u -> w -> v`` through a new state ``w``."""
+    rng = random.Random(seed)
+    candidates = [i for i, e in enumerate(rm.edges) if e.source != e.target]
+    if not candidates:
+        return None
+    i = rng.choice(candidates)
+    e = rm.edges[i]
+    w = max(rm.states) + 1
+    edges = list(rm.edges[:i]) + [Edge(e.source, w, e.formula, e.reward), Edge(w, e.target, e.formula, e.reward)] + list(rm.edges[i + 1 :])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return RewardMachine(rm.initial_state, rm.terminal_states, edges)
+
+
+@settings(max_examples=60, deadline=None)
+@given(machines(max_states=6), st.integers(0, 10_000))
+def test_random_machines_embed_homomorphically_into_a_longer_copy(rm, seed):
+    longer = subdivided(rm, seed)
+    if longer is None:
+        return
+    for source, target in ((longer, rm), (rm, longer)):  # the smaller side is the target, then the source
+        maps = list(all_rm_homomorphisms(source, target))
+        assert maps, "the shorter machine must embed into the one with a split edge"
+        for m in maps[:20]:
+            assert_valid(source, target, m, "homomorphic")
+        chosen = match(source, target)
+        assert_valid(source, target, chosen.state_map, chosen.kind)
