@@ -6,6 +6,12 @@ Usage::
     nrt draw FILE -o OUT.png [--match TARGET [--approximate]]
     nrt match SOURCE TARGET [--json] [--approximate]
     nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--gamma G] [--scale S] [--approximate]
+    nrt generate --env-description FILE --base-url URL --model NAME -o OUT_DIR [--key NAME[:SIZE][=TEXT] ...]
+                 [--env ENV] [--name NAME] [--max-attempts N] [--dry-run] [--api-key-env VAR] [--timeout S]
+
+``nrt generate`` asks a language model behind an OpenAI-compatible endpoint for a reward machine
+and its labeler (see ``docs/generation.md``); it writes ``OUT_DIR/machine.rm`` and
+``OUT_DIR/labeler.json`` and prints the transcript's path. ``--dry-run`` prints the prompts only.
 
 ``nrt check`` prints the machine's summary and exits 0; on a bad file it prints the error (with the
 line number) to stderr and exits 1. Overlapping edges are warnings (on stderr) unless ``--strict``.
@@ -28,9 +34,13 @@ import json
 import sys
 import warnings
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
+
+if TYPE_CHECKING:
+    from torchrl_nrt.generation import Task
 
 __all__ = ["build_parser", "main", "summary"]
 
@@ -76,7 +86,29 @@ def build_parser() -> argparse.ArgumentParser:
     trans.add_argument("--gamma", type=float, default=None, help="shaping discount (default: the source's)")
     trans.add_argument("--scale", type=float, default=1.0, help="factor on the translated potentials")
     trans.add_argument("--approximate", action="store_true", help="fall back to an approximate map")
+    _generate_args(sub.add_parser("generate", help="generate a machine and its labeler with a language model"))
     return parser
+
+
+def _generate_args(gen: argparse.ArgumentParser) -> None:
+    gen.add_argument("--env-description", required=True, metavar="FILE", help="the environment description (text)")
+    gen.add_argument("--base-url", default=None, help="the OpenAI-compatible API root, e.g. http://localhost:8000/v1")
+    gen.add_argument("--model", default=None, help="the model name the server knows")
+    gen.add_argument("-o", "--output", default=None, metavar="OUT_DIR", help="folder for machine.rm, labeler.json")
+    gen.add_argument(
+        "--key",
+        action="append",
+        default=[],
+        metavar="NAME[:SIZE][=TEXT]",
+        help="an entry the labeler may read (SIZE for a vector, TEXT describes it; repeatable)",
+    )
+    gen.add_argument("--env", default=None, help="also offer the entries of this env's observation spec (nrt names)")
+    gen.add_argument("--name", default=None, help="the environment's name in the questions (default: the file name)")
+    gen.add_argument("--max-attempts", type=int, default=3, help="answers tried per question (default 3)")
+    gen.add_argument("--dry-run", action="store_true", help="print the prompts and exit; calls nothing")
+    gen.add_argument("--api-key-env", default="OPENAI_API_KEY", help="environment variable holding the API key")
+    gen.add_argument("--timeout", type=float, default=120.0, help="seconds to wait for one answer (default 120)")
+    gen.add_argument("--max-retries", type=int, default=3, help="retries after HTTP 429/5xx (default 3)")
 
 
 def _read(path: str, **options: object) -> RewardMachine:
@@ -163,11 +195,78 @@ def _translate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _generate_task(args: argparse.Namespace) -> Task:
+    from pathlib import Path
+
+    from torchrl_nrt.generation import Task, entries_from_spec, parse_entry
+
+    path = Path(args.env_description)
+    entries = [parse_entry(text) for text in args.key]
+    if args.env is not None:
+        from torchrl_nrt.envs import make_env
+
+        env = make_env(args.env, rm_transforms=False)
+        try:
+            named = {e.key for e in entries}
+            entries += [
+                e for e in entries_from_spec(env.observation_spec, batch_dims=len(env.batch_size)) if e.key not in named
+            ]
+        finally:
+            env.close()
+    if not entries:
+        raise NRTError("nrt generate needs the entries the labeler may read: give --key NAME ... or --env ENV")
+    return Task(args.name or path.stem, path.read_text(encoding="utf-8"), tuple(entries))
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from torchrl_nrt.generation import (
+        ChatClient,
+        EndpointError,
+        GenerationFailedError,
+        format_prompts,
+        generate,
+        save_generated,
+        save_transcript,
+    )
+
+    task = _generate_task(args)
+    if args.dry_run:
+        print(format_prompts(task), end="")
+        return 0
+    missing = [
+        flag
+        for flag, value in (("--base-url", args.base_url), ("--model", args.model), ("-o", args.output))
+        if not value
+    ]
+    if missing:
+        raise NRTError(f"nrt generate needs {', '.join(missing)} (or --dry-run)")
+    client = ChatClient(
+        args.base_url, args.model, api_key_env=args.api_key_env, timeout=args.timeout, max_retries=args.max_retries
+    )
+    meta = {"model": args.model, "base_url": args.base_url}
+    try:
+        result = generate(client, task, max_attempts=args.max_attempts)
+    except (GenerationFailedError, EndpointError) as err:
+        messages = getattr(err, "transcript", [])
+        problems = getattr(err, "problems", ())
+        path = save_transcript(args.output, task, messages, problems=problems, error=str(err), **meta)
+        print(f"transcript: {path}", file=sys.stderr)
+        raise
+    files = save_generated(result, args.output, **meta)
+    for problem in result.problems:
+        print(f"retried: {problem.step}, attempt {problem.attempt}: {problem.problem}", file=sys.stderr)
+    print(f"wrote {files.machine}")
+    print(f"wrote {files.labeler}")
+    print(f"transcript: {files.transcript}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs ``nrt`` with ``argv`` (default: the process arguments); returns the exit code."""
     args = build_parser().parse_args(argv)
     try:
-        return {"check": _check, "draw": _draw, "match": _match, "translate": _translate}[args.command](args)
+        commands = {"check": _check, "draw": _draw, "match": _match, "translate": _translate, "generate": _generate}
+        return commands[args.command](args)
     except (NRTError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
