@@ -11,6 +11,8 @@ env:
   control_penalty: true      # add the control cost to the sparse reward every step
   checkpoints: null          # null: the env's defaults (see torchrl_nrt/envs/mujoco.py); else four x positions
   goal: null                 # null: the env's default goal x
+  machine_dir: null          # a folder written by `nrt generate` (machine.rm + labeler.json) to use instead
+                             # of the shipped machine; null: the shipped one
 
 nrt:
   source: NChain-F           # the shipped source artifact (torchrl_nrt.envs.load_source), or a path to one

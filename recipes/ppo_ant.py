@@ -38,13 +38,12 @@ from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this f
     make_models,
     make_target_env,
     observation_stats,
+    target_machine,
     train_metrics,
     translated_table,
     uses_translation,
 )
 from plot_results import plot_runs  # noqa: E402
-
-from torchrl_nrt.envs import load_rm  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_ppo_ant.yaml"
 
@@ -67,7 +66,7 @@ def main(argv: list[str]) -> None:
     train_env = make_train_env()
     eval_env = make_target_env(cfg, table, stats, cfg.seed + 10_000)
     accepting = accepting_indices(cfg)
-    num_states = len(load_rm(cfg.env.name).states)
+    num_states = len(target_machine(cfg)[0].states)
 
     # ---------------------------------------------------------------- models, loss, optimiser
     actor, critic = make_models(cfg, train_env)

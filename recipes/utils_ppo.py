@@ -27,7 +27,9 @@ from torchrl.envs import (
 )
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
-from torchrl_nrt.envs import load_rm, load_source, make_env
+from torchrl_nrt.envs import attach_machine, load_rm, load_source, make_env
+from torchrl_nrt.generation import load_generated
+from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.translation import match
 from torchrl_nrt.translation.artifact import SourceArtifact
@@ -84,11 +86,18 @@ def uses_translation(variant: str) -> bool:
     return variant in ("ppo-nrt-reward", "ppo-nrt-rm-reward")
 
 
+def target_machine(cfg: Config) -> tuple[RewardMachine, dict[str, Any] | None]:
+    """The target's machine and labeler conditions: generated (``env.machine_dir``) or shipped (``None``)."""
+    if cfg.env.machine_dir:
+        return load_generated(cfg.env.machine_dir)
+    return load_rm(cfg.env.name), None
+
+
 def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
     """The target's translated table from the source artifact (Eq. 7/9), and facts to log."""
     source = cfg.nrt.source
     artifact = SourceArtifact.load(source) if str(source).endswith(".json") else load_source(source)
-    target = load_rm(cfg.env.name)
+    target = target_machine(cfg)[0]
     found = match(artifact.rm, target, approximate=cfg.nrt.approximate)
     gamma = artifact.gamma if cfg.nrt.gamma is None else cfg.nrt.gamma
     table = translate(artifact.potentials, found, target, gamma=gamma, scale=cfg.nrt.scale)
@@ -110,8 +119,11 @@ def make_target_env(
     cfg: Config, table: RewardTable | None, obs_stats: tuple[torch.Tensor, torch.Tensor] | None, seed: int
 ) -> TransformedEnv:
     """The target env with the variant's transforms: normalised observation, RM observation, translated reward."""
-    env = make_env(cfg.env.name, seed=seed, **env_options(cfg))
-    rm = load_rm(cfg.env.name)
+    rm, conditions = target_machine(cfg)
+    if conditions is None:
+        env = make_env(cfg.env.name, seed=seed, **env_options(cfg))
+    else:  # a machine written by `nrt generate` replaces the shipped one
+        env = attach_machine(make_env(cfg.env.name, seed=seed, rm_transforms=False, **env_options(cfg)), rm, conditions)
     env.append_transform(DoubleToFloat(in_keys=["observation"]))
     norm = ObservationNorm(in_keys=["observation"], standard_normal=True)
     env.append_transform(norm)
@@ -172,7 +184,7 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
 
 def accepting_indices(cfg: Config) -> list[int]:
     """State indices of the target machine's accepting states."""
-    rm = load_rm(cfg.env.name)
+    rm = target_machine(cfg)[0]
     return [rm.state_index(s) for s, kind in state_kinds(rm).items() if kind == "accepting"]
 
 

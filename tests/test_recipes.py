@@ -70,3 +70,25 @@ def test_compare_a22_runs(tmp_path):
     result = subprocess.run([sys.executable, str(RECIPES / "compare_a22.py"), "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "φ(2) > φ(1) > φ(0) > φ(3) > φ(4)" in out.read_text()
+
+
+def test_ppo_ant_with_a_generated_machine(tmp_path):
+    """A folder as `nrt generate` writes it (renamed propositions) replaces the shipped machine."""
+    folder = tmp_path / "generated"
+    folder.mkdir()
+    names = {"c": "cp1", "e": "cp2", "f": "cp3", "g": "cp4", "a": "goal"}
+    text = "0\n[5]\n" + "".join(
+        f"({k}, {k}, '!{n}', RewardControl())\n({k}, {k + 1}, '{n}', RewardControl())\n" for k, n in enumerate(["cp1", "cp2", "cp3", "cp4"])
+    ) + "(4, 4, '!goal', RewardControl())\n(4, 5, 'goal', ConstantRewardFunction(1000))\n"
+    (folder / "machine.rm").write_text(text)
+    xs = {"cp1": 1.0, "cp2": 2.0, "cp3": 3.0, "cp4": 4.0, "goal": 5.0}
+    (folder / "labeler.json").write_text(json.dumps({p: {"key": "x_position", "op": ">", "value": x} for p, x in xs.items()}))
+    assert set(names.values()) == set(xs)
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "ppo_ant.py"), f"env.machine_dir={folder}", f"logger.dir={tmp_path}", *TINY],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "match: homomorphic" in result.stdout

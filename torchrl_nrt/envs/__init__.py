@@ -18,14 +18,14 @@ import importlib
 from typing import TYPE_CHECKING
 from importlib import resources
 
-from torchrl_nrt.envs.registry import Built, list_envs, make_env, register
+from torchrl_nrt.envs.registry import Built, attach_machine, list_envs, make_env, register
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
 
 if TYPE_CHECKING:
     from torchrl_nrt.translation.artifact import SourceArtifact
 
-__all__ = ["Built", "list_envs", "load_rm", "load_source", "machine_names", "make_env", "register", "source_names"]
+__all__ = ["Built", "attach_machine", "list_envs", "load_rm", "load_source", "machine_names", "make_env", "register", "source_names"]
 
 # env name -> machine file in torchrl_nrt/envs/machines
 _MACHINES = {

@@ -25,7 +25,7 @@ from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.transforms import LabelingTransform, RewardMachineTransform
 
-__all__ = ["Built", "list_envs", "make_env", "register"]
+__all__ = ["Built", "attach_machine", "list_envs", "make_env", "register"]
 
 
 @dataclass(frozen=True)
@@ -96,9 +96,27 @@ def make_env(name: str, *, rm_transforms: bool = True, step_on_reset: bool = Fal
     built = build(name, **options)
     if not rm_transforms:
         return built.env
-    stack = [LabelingTransform(built.rm, built.conditions), RewardMachineTransform(built.rm, step_on_reset=step_on_reset)]
-    if isinstance(built.env, TransformedEnv):
+    return attach_machine(built.env, built.rm, built.conditions, step_on_reset=step_on_reset)
+
+
+def attach_machine(
+    env: EnvBase, rm: RewardMachine, conditions: Mapping[str, Any], *, step_on_reset: bool = False
+) -> TransformedEnv:
+    """``env`` with a :class:`LabelingTransform` and a :class:`RewardMachineTransform` for ``rm`` appended.
+
+    Args:
+        env: any TorchRL env (a ``TransformedEnv`` gets the transforms appended to its own).
+        rm: the machine.
+        conditions: proposition → condition (JSON form or condition), one per machine proposition.
+        step_on_reset: see :class:`~torchrl_nrt.transforms.RewardMachineTransform`.
+
+    Raises:
+        UnknownPropositionError: ``conditions`` does not cover the machine's propositions exactly.
+        MissingEntryError: a condition reads an entry the env does not provide (when the specs are read).
+    """
+    stack = [LabelingTransform(rm, conditions), RewardMachineTransform(rm, step_on_reset=step_on_reset)]
+    if isinstance(env, TransformedEnv):
         for t in stack:
-            built.env.append_transform(t)
-        return built.env
-    return TransformedEnv(built.env, Compose(*stack))
+            env.append_transform(t)
+        return env
+    return TransformedEnv(env, Compose(*stack))

@@ -21,40 +21,15 @@ Examples:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from os import PathLike
 from typing import Any
 
-from torchrl.envs import Compose, EnvBase, TransformedEnv
+from torchrl.envs import TransformedEnv
 
+from torchrl_nrt.envs.registry import attach_machine
 from torchrl_nrt.generation.files import load_generated
-from torchrl_nrt.rm.machine import RewardMachine
-from torchrl_nrt.transforms import LabelingTransform, RewardMachineTransform
 
 __all__ = ["attach_machine", "make_env_generated"]
-
-
-def attach_machine(
-    env: EnvBase, rm: RewardMachine, conditions: Mapping[str, Any], *, step_on_reset: bool = False
-) -> TransformedEnv:
-    """``env`` with a :class:`LabelingTransform` and a :class:`RewardMachineTransform` for ``rm`` appended.
-
-    Args:
-        env: any TorchRL env (a ``TransformedEnv`` gets the transforms appended to its own).
-        rm: the machine.
-        conditions: proposition → condition (JSON form or condition), one per machine proposition.
-        step_on_reset: see :class:`~torchrl_nrt.transforms.RewardMachineTransform`.
-
-    Raises:
-        UnknownPropositionError: ``conditions`` does not cover the machine's propositions exactly.
-        MissingEntryError: a condition reads an entry the env does not provide (when the specs are read).
-    """
-    stack = [LabelingTransform(rm, conditions), RewardMachineTransform(rm, step_on_reset=step_on_reset)]
-    if isinstance(env, TransformedEnv):
-        for t in stack:
-            env.append_transform(t)
-        return env
-    return TransformedEnv(env, Compose(*stack))
 
 
 def make_env_generated(
