@@ -1,0 +1,41 @@
+"""Merge run results into ``docs/results/results.json`` and redraw the learning curves.
+
+Each recipe run writes ``<logger.dir>/<exp_name>/results.jsonl`` (one row per evaluation). This
+script gathers the given files, replaces the rows of the same (task, variant, seed) already in the
+JSON list, and writes the list sorted, then draws ``docs/results/curves.png``.
+
+Run::
+
+    python recipes/collect_results.py outputs/*/results.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from plot_results import plot_runs, read_rows  # noqa: E402
+
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "results"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("files", nargs="+", type=Path)
+    parser.add_argument("--out", type=Path, default=DOCS / "results.json")
+    args = parser.parse_args()
+    new = read_rows(args.files)
+    runs = {(r["task"], r["variant"], r["seed"]) for r in new}
+    old = read_rows([args.out]) if args.out.exists() else []
+    rows = [r for r in old if (r["task"], r["variant"], r["seed"]) not in runs] + new
+    rows.sort(key=lambda r: (r["task"], r["variant"], r["seed"], r["frames"]))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
+    print(f"{len(rows)} rows in {args.out}; curves: {plot_runs([args.out], args.out.parent / 'curves.png')}")
+
+
+if __name__ == "__main__":
+    main()
