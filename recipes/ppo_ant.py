@@ -27,14 +27,11 @@ from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
-from torchrl.record.loggers import get_logger
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
     accepting_indices,
-    append_result,
     evaluate,
-    load_config,
     make_models,
     make_target_env,
     observation_stats,
@@ -42,14 +39,16 @@ from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this f
     train_metrics,
     translated_table,
     uses_translation,
+    VARIANTS,
 )
 from plot_results import plot_runs  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_logger, result_row, save_checkpoint  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_ppo_ant.yaml"
 
 
 def main(argv: list[str]) -> None:
-    cfg = load_config(CONFIG, argv)
+    cfg = load_config(CONFIG, argv, VARIANTS)
     torch.manual_seed(cfg.seed)
     exp_name = cfg.logger.exp_name or f"{cfg.env.name}-{cfg.variant}-s{cfg.seed}"
     run_dir = Path(cfg.logger.dir) / exp_name
@@ -88,10 +87,7 @@ def main(argv: list[str]) -> None:
     # ---------------------------------------------------------------- resume
     frames = 0
     if cfg.checkpoint.resume:
-        state = torch.load(cfg.checkpoint.resume, weights_only=False)
-        loss_module.load_state_dict(state["loss"])
-        optim.load_state_dict(state["optim"])
-        frames = state["frames"]
+        frames, _ = load_checkpoint(cfg.checkpoint.resume, {"loss": loss_module, "optim": optim})
         print(f"resumed from {cfg.checkpoint.resume} at {frames} frames")
 
     # ---------------------------------------------------------------- collector, buffer, logger
@@ -106,11 +102,7 @@ def main(argv: list[str]) -> None:
         sampler=SamplerWithoutReplacement(),
         batch_size=cfg.loss.mini_batch_size,
     )
-    logger = None
-    if cfg.logger.backend:
-        kwargs = {"wandb_kwargs": {"mode": "offline", "project": cfg.logger.project}} if cfg.logger.backend == "wandb" else {}
-        logger = get_logger(cfg.logger.backend, logger_name=str(run_dir), experiment_name=exp_name, **kwargs)
-        logger.log_hparams(dict(cfg))
+    logger = make_logger(cfg, run_dir, exp_name)
     results = run_dir / "results.jsonl"
     if not cfg.checkpoint.resume and results.exists():
         results.unlink()  # a fresh run starts a fresh results file; a resumed one appends
@@ -149,10 +141,10 @@ def main(argv: list[str]) -> None:
         metrics["rm/coverage"] = float(visited.float().mean())
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluate(eval_env, actor, cfg.eval.episodes, accepting))
-            append_result(results, row(cfg, frames, metrics))
+            append_result(results, result_row(cfg, frames, metrics))
             next_eval += cfg.eval.interval
         if frames >= next_ckpt:
-            save_checkpoint(run_dir, loss_module, optim, frames)
+            save_checkpoint(run_dir, {"loss": loss_module, "optim": optim}, frames)
             next_ckpt += cfg.checkpoint.every
         if logger is not None:
             for key, value in metrics.items():
@@ -164,30 +156,11 @@ def main(argv: list[str]) -> None:
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, plot
     final = evaluate(eval_env, actor, cfg.eval.episodes, accepting)
-    append_result(results, row(cfg, frames, final))
-    save_checkpoint(run_dir, loss_module, optim, frames)
+    append_result(results, result_row(cfg, frames, final))
+    save_checkpoint(run_dir, {"loss": loss_module, "optim": optim}, frames)
     picture = plot_runs([results], run_dir / "learning_curve.png", title=exp_name)
     print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.1f} after {frames} frames")
     print(f"results: {results}; curve: {picture}")
-
-
-def row(cfg, frames: int, metrics: dict) -> dict:
-    """One evaluation row of docs/results/results.json."""
-    return {
-        "task": cfg.env.name,
-        "variant": cfg.variant,
-        "seed": cfg.seed,
-        "frames": frames,
-        "eval_success_rate": metrics["eval/success_rate"],
-        "eval_return": metrics["eval/return"],
-    }
-
-
-def save_checkpoint(run_dir: Path, loss_module: ClipPPOLoss, optim: torch.optim.Optimizer, frames: int) -> Path:
-    """Saves what ``checkpoint.resume`` needs."""
-    path = run_dir / "checkpoint.pt"
-    torch.save({"loss": loss_module.state_dict(), "optim": optim.state_dict(), "frames": frames}, path)
-    return path
 
 
 if __name__ == "__main__":

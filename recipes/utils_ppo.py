@@ -5,14 +5,12 @@ Kept small on purpose: `ppo_ant.py` reads top to bottom and calls these.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import torch
-import yaml
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.envs import (
@@ -26,6 +24,7 @@ from torchrl.envs import (
     set_exploration_type,
 )
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from utils_common import Config
 
 from torchrl_nrt.envs import attach_machine, load_rm, load_source, make_env
 from torchrl_nrt.generation import load_generated
@@ -38,42 +37,6 @@ from torchrl_nrt.translation.translate import translate
 from torchrl_nrt.transforms import RewardMachineReward, RewardMachineStateObservation
 
 VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
-
-
-class Config(dict):
-    """A nested dict read from YAML, with attribute access (``cfg.env.name``)."""
-
-    def __getattr__(self, name: str) -> Any:
-        try:
-            value = self[name]
-        except KeyError:
-            raise AttributeError(f"config has no key {name!r}; keys: {sorted(self)!r}") from None
-        return Config(value) if isinstance(value, dict) else value
-
-
-def load_config(path: Path, overrides: Sequence[str]) -> Config:
-    """The YAML config at ``path`` with ``section.key=value`` overrides (values read as YAML scalars).
-
-    Raises:
-        SystemExit: naming the override, for an unknown key or a malformed override.
-    """
-    cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
-    for item in overrides:
-        if "=" not in item:
-            raise SystemExit(f"override {item!r} is not key=value")
-        dotted, raw = item.split("=", 1)
-        node = cfg
-        *parents, leaf = dotted.split(".")
-        for part in parents:
-            if not isinstance(node.get(part), dict):
-                raise SystemExit(f"override {item!r}: unknown section {part!r}")
-            node = node[part]
-        if leaf not in node:
-            raise SystemExit(f"override {item!r}: unknown key {leaf!r} (known: {sorted(node)!r})")
-        node[leaf] = yaml.safe_load(raw)
-    if cfg["variant"] not in VARIANTS:
-        raise SystemExit(f"variant must be one of {VARIANTS!r}, got {cfg['variant']!r}")
-    return Config(cfg)
 
 
 def uses_rm_observation(variant: str) -> bool:
@@ -215,13 +178,6 @@ def train_metrics(data: Any, num_states: int, accepting: list[int], shaped: bool
     if shaped:
         out["rm/shaping_reward"] = float((nxt["shaped_reward"] - nxt["reward"]).mean())
     return out
-
-
-def append_result(path: Path, row: dict[str, Any]) -> None:
-    """Appends one evaluation row (JSON lines) to ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("a", encoding="utf-8") as f:
-        f.write(json.dumps(row) + "\n")
 
 
 def finite(value: float) -> float:

@@ -119,3 +119,10 @@ def test_bad_options():
         SignEnv(layout={"start": (0, 0), "red_key": (0, 0), "blue_box": (1, 1), "red_box": (2, 2)})
     with pytest.raises(NRTError, match=r"missing \['trap'\]"):
         SignEnv(trap=True, layout={"start": (0, 0), "red_key": (1, 0), "blue_box": (1, 1), "red_box": (2, 2)})
+
+
+def test_nchain9_grab_short_of_the_flag_is_not_the_goal():
+    # forward to b (state 2), back one cell (still state 2: no checkpoint there), grab: no flag, no goal
+    data = run("NChain-9", [FORWARD] * 4 + [BACKWARD, GRAB])[:6]
+    assert data["next", "rm_state"].tolist() == [0, 1, 1, 2, 2, 2]
+    assert not data["next", "done"].any() and data["next", "reward"].eq(0).all()

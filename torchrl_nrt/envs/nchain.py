@@ -13,7 +13,8 @@ the sparse MuJoCo machine, which it is homomorphic to.
 
 State (``position``, ``used_steps``) lives in the tensordict, declared in the specs, so partial
 resets and batched workers need nothing more. Observations: ``observation`` (one-hot position,
-float32), ``position`` (int64) and, for the 5/9 chains, ``grabbed`` (the agent grabbed this step).
+float32), ``position`` (int64) and, for the 5/9 chains, ``grabbed`` (the agent grabbed this step);
+the ``grab`` proposition is a grab on the flag cell.
 
 Examples:
     >>> import torch
@@ -228,7 +229,9 @@ def _nchain(n: int, **options: Any) -> Built:
 
     env = NChainEnv(n, **options)
     conditions = {name: _at(cell) for name, cell in env.checkpoints.items()}
-    conditions["grab"] = {"key": "grabbed", "op": "==", "value": 1}
+    # 'grab' is "took the flag": a grab on the flag cell (on NChain-9 the machine can be in state 2 one
+    # cell short of the flag, where a grab must not count)
+    conditions["grab"] = {"all": [{"key": "grabbed", "op": "==", "value": 1}, _at(env.checkpoints["b"])]}
     return Built(env=env, rm=load_rm(f"NChain-{n}"), conditions=conditions)
 
 

@@ -1,0 +1,63 @@
+# SAC on a sparse MuJoCo target with reward translated from the NChain-F source (paper 5.2, Fig. 14).
+# Override any key on the command line as section.key=value, e.g.
+#   python recipes/sac_ant.py variant=sac env.name=SparseHalfCheetah collector.total_frames=200000 seed=1
+
+variant: sac-nrt-reward      # sac (sparse reward only) | sac-nrt-reward (reward + translated δ, Eq. 3)
+seed: 0                      # torch and env seed
+
+env:
+  name: SparseAnt            # SparseAnt | SparseHalfCheetah | SparseHopper | SparseCheetahDMC
+  max_steps: 1000            # episode limit (truncation)
+  control_penalty: true      # add the control cost to the sparse reward every step
+  checkpoints: null          # null: the env's defaults (see torchrl_nrt/envs/mujoco.py); else four x positions
+  goal: null                 # null: the env's default goal x
+  machine_dir: null          # a folder written by `nrt generate` (machine.rm + labeler.json) to use instead
+                             # of the shipped machine; null: the shipped one
+
+nrt:
+  source: NChain-F           # the shipped source artifact (torchrl_nrt.envs.load_source), or a path to one
+  gamma: null                # shaping discount γ_R; null: the source's γ
+  scale: 1.0                 # factor on the translated potentials
+  approximate: false         # allow an approximate machine match when no exact one exists
+
+collector:
+  frames_per_batch: 1000     # frames per collection
+  total_frames: 1000000      # training frames
+  init_random_frames: 10000  # uniformly random actions first (they fill the buffer); no updates before
+  num_workers: 1             # >1: a MultiSyncCollector with one env per worker process
+
+buffer:
+  size: 1000000              # replay buffer capacity (frames)
+  batch_size: 256
+
+loss:
+  gamma: 0.99                # agent discount
+  loss_function: l2          # Q loss: l2 | smooth_l1
+  alpha_init: 1.0            # initial entropy temperature (learned, target entropy -dim(A))
+  tau: 0.005                 # soft target update rate (SoftUpdate)
+  utd_ratio: 1.0             # gradient steps per collected frame
+
+optim:
+  lr: 0.0003                 # Adam, actor, Q networks and temperature
+  max_grad_norm: 0.0         # >0: clip the gradient norm
+
+model:
+  hidden: [256, 256]         # MLP sizes of actor and Q networks (ReLU)
+  default_scale: 1.0         # actor scale = biased softplus with this value at 0
+  scale_lb: 0.0001           # lower bound of the actor scale
+
+eval:
+  interval: 25000            # frames between evaluations
+  episodes: 3                # deterministic evaluation episodes each time
+
+logger:
+  backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)
+  project: torchrl_nrt
+  exp_name: null             # null: <env>-<variant>-s<seed>
+  dir: outputs               # logs, checkpoints and results.jsonl go under <dir>/<exp_name>/
+
+checkpoint:
+  every: 100000              # frames between checkpoints (0: only at the end)
+  buffer: false              # also store the replay buffer (up to buffer.size frames: large); false: a resume
+                             # refills it with init_random_frames of random actions
+  resume: null               # path of a checkpoint to resume from

@@ -1,0 +1,177 @@
+"""DQN on NChain-9 with reward translated from NChain-5 (paper A.4.1, Fig. 9).
+
+The NRT pipeline on the chain: the shipped NChain-5 source artifact (machine + Eq. 5 potentials of a
+tabular agent, made by ``recipes/train_source.py --env NChain-5``), graph matching to NChain-9's
+machine (isomorphic: both chains share the A.2.2 structure), the translated edge-reward table
+(Eq. 7), DQN on ``reward + δ`` (Eq. 3), greedy evaluation of the success rate (the accepting RM
+state reached: the flag grabbed) and the true task return, checkpoints, a results file and a plot.
+
+``variant``: ``dqn`` (the task's reward only) or ``dqn-nrt-reward`` (the translated reward).
+
+Run::
+
+    python recipes/dqn_nchain.py                                  # the defaults in config_dqn_nchain.yaml
+    python recipes/dqn_nchain.py variant=dqn seed=1 logger.backend=csv
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+import time
+from pathlib import Path
+
+import torch
+import tqdm
+from tensordict.nn import TensorDictSequential
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.modules import EGreedyModule
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from plot_results import plot_runs  # noqa: E402
+from utils_dqn import (  # noqa: E402  (the recipe's own helpers, next to this file)
+    DQN_VARIANTS,
+    evaluate_batched,
+    make_nchain_env,
+    make_qvalue_actor,
+    uses_translation,
+)
+from utils_common import append_result, load_checkpoint, load_config, make_logger, result_row, save_checkpoint  # noqa: E402
+from utils_ppo import accepting_indices, target_machine, train_metrics, translated_table  # noqa: E402
+
+CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
+
+
+def main(argv: list[str]) -> None:
+    cfg = load_config(CONFIG, argv, DQN_VARIANTS)
+    torch.manual_seed(cfg.seed)
+    exp_name = cfg.logger.exp_name or f"{cfg.env.name}-{cfg.variant}-s{cfg.seed}"
+    run_dir = Path(cfg.logger.dir) / exp_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+    # ---------------------------------------------------------------- reward translation
+    table, facts = translated_table(cfg) if uses_translation(cfg.variant) else (None, {})
+    if facts:
+        print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
+        print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}")
+
+    # ---------------------------------------------------------------- envs
+    make_train_env = functools.partial(make_nchain_env, cfg, table, cfg.env.num_envs)
+    train_env = make_train_env()
+    eval_env = make_nchain_env(cfg, table, cfg.eval.episodes)
+    accepting = accepting_indices(cfg)
+    num_states = len(target_machine(cfg)[0].states)
+
+    # ---------------------------------------------------------------- models, loss, optimiser
+    actor = make_qvalue_actor(cfg, train_env)  # greedy: evaluation
+    greedy = EGreedyModule(
+        actor.spec,
+        eps_init=cfg.exploration.eps_init,
+        eps_end=cfg.exploration.eps_end,
+        annealing_num_steps=cfg.exploration.annealing_frames,
+    )
+    explore = TensorDictSequential(actor, greedy)  # ε-greedy: collection
+    loss_module = DQNLoss(actor, loss_function=cfg.loss.loss_function, delay_value=True, double_dqn=cfg.loss.double_dqn)
+    loss_module.make_value_estimator(gamma=cfg.loss.gamma)
+    if table is not None:  # train on the translated reward; "reward" stays the task's for logging
+        loss_module.set_keys(reward="shaped_reward")
+    if cfg.loss.hard_update_interval > 0:
+        target_updater = HardUpdate(loss_module, value_network_update_interval=cfg.loss.hard_update_interval)
+    else:
+        target_updater = SoftUpdate(loss_module, tau=cfg.loss.tau)
+    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size)
+
+    # ---------------------------------------------------------------- resume
+    frames, restored = 0, False
+    state = {"loss": loss_module, "optim": optim, "exploration": greedy}
+    if cfg.checkpoint.resume:
+        frames, restored = load_checkpoint(cfg.checkpoint.resume, state, buffer if cfg.checkpoint.buffer else None)
+        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames (buffer {'restored' if restored else 'empty'})")
+
+    # ---------------------------------------------------------------- collector, logger
+    remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
+    # random actions only on a fresh start; a resumed run refills an empty buffer with its (ε-greedy) policy
+    random_frames = 0 if cfg.checkpoint.resume else cfg.collector.init_random_frames
+    warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
+    common = {
+        "frames_per_batch": cfg.collector.frames_per_batch,
+        "total_frames": remaining,
+        "init_random_frames": random_frames,
+    }
+    if cfg.collector.num_workers > 1:
+        collector = MultiSyncCollector([make_train_env] * cfg.collector.num_workers, explore, **common)
+    else:
+        collector = Collector(train_env, explore, auto_register_policy_transforms=False, **common)
+    logger = make_logger(cfg, run_dir, exp_name)
+    results = run_dir / "results.jsonl"
+    if not cfg.checkpoint.resume and results.exists():
+        results.unlink()  # a fresh run starts a fresh results file; a resumed one appends
+
+    # ---------------------------------------------------------------- training loop
+    start_frames = frames
+    next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
+    visited = torch.zeros(num_states, dtype=torch.bool)
+    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=2.0)
+    start = time.time()
+    updates = 0
+    out = None
+    for data in collector:
+        frames += data.numel()
+        metrics = train_metrics(data, num_states, accepting, table is not None)
+        visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
+        buffer.extend(data.reshape(-1))
+        if len(buffer) >= warmup:  # ε anneals over the frames after the random ones
+            greedy.step(data.numel())
+            for _ in range(cfg.loss.num_updates):
+                out = loss_module(buffer.sample())
+                optim.zero_grad()
+                out["loss"].backward()
+                torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
+                optim.step()
+                target_updater.step()
+                updates += 1
+        collector.update_policy_weights_()
+        if out is not None:
+            metrics["train/loss"] = float(out["loss"].detach())
+        metrics["train/epsilon"] = float(greedy.eps)
+        metrics["train/updates"] = updates
+        metrics["time/fps"] = (frames - start_frames) / max(time.time() - start, 1e-6)
+        metrics["rm/coverage"] = float(visited.float().mean())
+        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
+            metrics.update(evaluate_batched(eval_env, actor, cfg.env.max_steps, accepting))
+            append_result(results, result_row(cfg, frames, metrics))
+            next_eval += cfg.eval.interval
+        if frames >= next_ckpt:
+            save_checkpoint(run_dir, state, frames, buffer if cfg.checkpoint.buffer else None)
+            next_ckpt += cfg.checkpoint.every
+        if logger is not None:
+            for key, value in metrics.items():
+                logger.log_scalar(key, value, step=frames)
+        bar.update(data.numel())
+        bar.set_postfix(
+            ret=metrics.get("train/episode_reward", float("nan")),
+            success=metrics.get("eval/success_rate", "-"),
+            eps=round(float(greedy.eps), 3),
+            rm_cov=metrics["rm/coverage"],
+            refresh=False,  # the bar redraws every mininterval seconds, not every batch
+        )
+    bar.close()
+    collector.shutdown()
+
+    # ---------------------------------------------------------------- final evaluation, checkpoint, plot
+    final = evaluate_batched(eval_env, actor, cfg.env.max_steps, accepting)
+    append_result(results, result_row(cfg, frames, final))
+    if logger is not None:
+        for key, value in final.items():
+            logger.log_scalar(key, value, step=frames)
+    save_checkpoint(run_dir, state, frames, buffer if cfg.checkpoint.buffer else None)
+    picture = plot_runs([results], run_dir / "learning_curve.png", title=exp_name)
+    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.3f} after {frames} frames")
+    print(f"results: {results}; curve: {picture}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

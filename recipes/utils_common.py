@@ -1,0 +1,109 @@
+"""What every recipe shares: the YAML config with overrides, the logger, results rows, checkpoints."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+from torchrl.data import ReplayBuffer
+from torchrl.record.loggers import get_logger
+
+
+class Config(dict):
+    """A nested dict read from YAML, with attribute access (``cfg.env.name``)."""
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            value = self[name]
+        except KeyError:
+            raise AttributeError(f"config has no key {name!r}; keys: {sorted(self)!r}") from None
+        return Config(value) if isinstance(value, dict) else value
+
+
+def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -> Config:
+    """The YAML config at ``path`` with ``section.key=value`` overrides (values read as YAML scalars).
+
+    Raises:
+        SystemExit: naming the override, for an unknown key, a malformed override or a variant not in ``variants``.
+    """
+    cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
+    for item in overrides:
+        if "=" not in item:
+            raise SystemExit(f"override {item!r} is not key=value")
+        dotted, raw = item.split("=", 1)
+        node = cfg
+        *parents, leaf = dotted.split(".")
+        for part in parents:
+            if not isinstance(node.get(part), dict):
+                raise SystemExit(f"override {item!r}: unknown section {part!r}")
+            node = node[part]
+        if leaf not in node:
+            raise SystemExit(f"override {item!r}: unknown key {leaf!r} (known: {sorted(node)!r})")
+        node[leaf] = yaml.safe_load(raw)
+    if cfg["variant"] not in variants:
+        raise SystemExit(f"variant must be one of {tuple(variants)!r}, got {cfg['variant']!r}")
+    return Config(cfg)
+
+
+def append_result(path: Path, row: dict[str, Any]) -> None:
+    """Appends one evaluation row (JSON lines) to ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a", encoding="utf-8") as f:
+        f.write(json.dumps(row) + "\n")
+
+
+def make_logger(cfg: Config, run_dir: Path, exp_name: str) -> Any:
+    """A TorchRL logger (``logger.backend``: wandb offline, csv, tensorboard; ``""``: none) with the config logged."""
+    if not cfg.logger.backend:
+        return None
+    kwargs = {}
+    if cfg.logger.backend == "wandb":  # offline: no account, no network
+        kwargs["wandb_kwargs"] = {"mode": "offline", "project": cfg.logger.project}
+    logger = get_logger(cfg.logger.backend, logger_name=str(run_dir), experiment_name=exp_name, **kwargs)
+    logger.log_hparams(dict(cfg))
+    return logger
+
+
+def result_row(cfg: Config, frames: int, metrics: dict[str, float]) -> dict[str, Any]:
+    """One evaluation row of ``results.jsonl`` (the keys of ``ppo_ant.py``'s rows)."""
+    return {
+        "task": cfg.env.name,
+        "variant": cfg.variant,
+        "seed": cfg.seed,
+        "frames": frames,
+        "eval_success_rate": metrics["eval/success_rate"],
+        "eval_return": metrics["eval/return"],
+    }
+
+
+def save_checkpoint(
+    run_dir: Path,
+    modules: dict[str, Any],
+    frames: int,
+    buffer: ReplayBuffer | None = None,
+) -> Path:
+    """Saves the state dicts of ``modules`` (loss, optimiser, exploration), the frames and, optionally, the buffer."""
+    path = run_dir / "checkpoint.pt"
+    state: dict[str, Any] = {name: module.state_dict() for name, module in modules.items()}
+    state["frames"] = frames
+    if buffer is not None:
+        state["buffer"] = buffer.state_dict()
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)  # never a half-written checkpoint
+    return path
+
+
+def load_checkpoint(path: str | Path, modules: dict[str, Any], buffer: ReplayBuffer | None = None) -> tuple[int, bool]:
+    """Restores ``modules`` (and ``buffer`` if the checkpoint holds one); returns the frames and whether it did."""
+    state = torch.load(path, weights_only=False)
+    for name, module in modules.items():
+        module.load_state_dict(state[name])
+    restored = buffer is not None and "buffer" in state
+    if restored:
+        buffer.load_state_dict(state["buffer"])
+    return state["frames"], restored

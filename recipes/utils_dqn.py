@@ -1,0 +1,85 @@
+"""Builders for the off-policy recipes: config, the NChain env, the Q network, evaluation, logging, checkpoints.
+
+``dqn_nchain.py`` reads top to bottom and calls these; ``sac_ant.py`` shares the config loader, the
+logger, the results row and the checkpoint helpers. The reward translation, the target machine,
+the per-batch metrics and the results file come from ``utils_ppo.py``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from torchrl.envs import CatTensors, ExplorationType, RewardSum, TransformedEnv, set_exploration_type
+from torchrl.modules import MLP, QValueActor
+from utils_common import Config
+from utils_ppo import target_machine
+
+from torchrl_nrt.envs import attach_machine, make_env
+from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.transforms import RewardMachineReward, RewardMachineStateObservation
+
+DQN_VARIANTS = ("dqn", "dqn-nrt-reward")
+
+
+def uses_translation(variant: str) -> bool:
+    """The ``*-nrt-reward`` variants train on the translated reward."""
+    return variant.endswith("-nrt-reward")
+
+
+# ---------------------------------------------------------------------------------------- DQN on NChain
+
+
+def policy_key(cfg: Config) -> str:
+    """The entry the Q network reads: the one-hot position, or position and RM state (``model.rm_observation``)."""
+    return "policy_observation" if cfg.model.rm_observation else "observation"
+
+
+def make_nchain_env(cfg: Config, table: RewardTable | None, num_envs: int) -> TransformedEnv:
+    """The batched NChain target with the RM state, optionally its one-hot, the translated reward and the return."""
+    rm, conditions = target_machine(cfg)
+    if conditions is None:
+        env = make_env(cfg.env.name, batch_size=[num_envs], max_steps=cfg.env.max_steps)
+    else:  # a machine written by `nrt generate` replaces the shipped one
+        base = make_env(cfg.env.name, rm_transforms=False, batch_size=[num_envs], max_steps=cfg.env.max_steps)
+        env = attach_machine(base, rm, conditions)
+    if cfg.model.rm_observation:
+        env.append_transform(RewardMachineStateObservation(rm))
+        env.append_transform(CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False))
+    if table is not None:
+        env.append_transform(RewardMachineReward(table))  # "shaped_reward" = reward + δ (Eq. 3)
+    env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
+    return env
+
+
+def make_qvalue_actor(cfg: Config, env: TransformedEnv) -> QValueActor:
+    """An MLP from the observation to one value per action, with the greedy action (argmax) on top."""
+    key = policy_key(cfg)
+    n_obs = env.observation_spec[key].shape[-1]
+    spec = env.full_action_spec_unbatched["action"]  # unbatched: the exploration module expands it
+    net = MLP(in_features=n_obs, out_features=spec.n, num_cells=list(cfg.model.hidden), activation_class=nn.ReLU)
+    return QValueActor(net, in_keys=[key], spec=spec)
+
+
+def evaluate_batched(env: TransformedEnv, actor: Any, max_steps: int, accepting: list[int]) -> dict[str, float]:
+    """Greedy episodes, one per env of the batch: success (accepting RM state reached), flag taken, true return.
+
+    Each env's first episode ends within ``max_steps`` (the env truncates), so one rollout of that
+    length holds them all; steps after an env's first ``done`` (the auto-reset's next episode) are masked.
+    """
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        data = env.rollout(max_steps, actor, break_when_any_done=False)
+    nxt = data["next"]
+    done = nxt["done"].squeeze(-1).long()
+    first = (done.cumsum(-1) - done) == 0  # steps up to and including the first done
+    reward = nxt["reward"].squeeze(-1)
+    accepted = torch.isin(nxt["rm_state"], torch.tensor(accepting)) & first
+    return {
+        "eval/success_rate": float(accepted.any(-1).float().mean()),
+        "eval/flag_rate": float(((reward > 0) & first).any(-1).float().mean()),
+        "eval/return": float((reward * first).sum(-1).mean()),
+        "eval/episode_length": float(first.sum(-1).float().mean()),
+    }
