@@ -30,6 +30,7 @@ Examples:
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -224,27 +225,22 @@ def _at(cell: int) -> dict[str, Any]:
     return {"key": "position", "op": "==", "value": cell}
 
 
-def _nchain(n: int, **options: Any) -> Built:
+def _make_nchain(
+    n: int, *, max_steps: int = 50, batch_size: Sequence[int] = (), device: Any = None, seed: int | None = None
+) -> Built:
+    """NChain with ``n`` cells (A.4.1: 5 is the source, 9 the target)."""
     from torchrl_nrt.envs import load_rm
 
-    env = NChainEnv(n, **options)
-    conditions = {name: _at(cell) for name, cell in env.checkpoints.items()}
+    env = NChainEnv(n, max_steps=max_steps, batch_size=batch_size, device=device, seed=seed)
+    conditions: dict[str, Any] = {name: _at(cell) for name, cell in env.checkpoints.items()}
     # 'grab' is "took the flag": a grab on the flag cell (on NChain-9 the machine can be in state 2 one
     # cell short of the flag, where a grab must not count)
     conditions["grab"] = {"all": [{"key": "grabbed", "op": "==", "value": 1}, _at(env.checkpoints["b"])]}
     return Built(env=env, rm=load_rm(f"NChain-{n}"), conditions=conditions)
 
 
-@register("NChain-5")
-def make_nchain5(*, max_steps: int = 50, batch_size: Sequence[int] = (), device: Any = None, seed: int | None = None) -> Built:
-    """NChain with 5 cells (A.4.1 source)."""
-    return _nchain(5, max_steps=max_steps, batch_size=batch_size, device=device, seed=seed)
-
-
-@register("NChain-9")
-def make_nchain9(*, max_steps: int = 50, batch_size: Sequence[int] = (), device: Any = None, seed: int | None = None) -> Built:
-    """NChain with 9 cells (A.4.1 target)."""
-    return _nchain(9, max_steps=max_steps, batch_size=batch_size, device=device, seed=seed)
+register("NChain-5")(functools.partial(_make_nchain, 5))
+register("NChain-9")(functools.partial(_make_nchain, 9))
 
 
 @register("NChain-F")

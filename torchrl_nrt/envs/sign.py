@@ -23,6 +23,7 @@ Examples:
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -194,39 +195,33 @@ def _conditions(trap: bool) -> dict[str, dict[str, Any]]:
     return {name: {"key": f"on_{name}", "op": "==", "value": 1} for name in names}
 
 
-def _sign(name: str, trap: bool, options: dict[str, Any]) -> Built:
+def _make_sign(
+    name: str,
+    trap: bool,
+    *,
+    size: int = 5,
+    layout: Mapping[str, Sequence[int]] | None = None,
+    max_steps: int = 100,
+    naive_shaping: bool = False,
+    batch_size: Sequence[int] = (),
+    device: Any = None,
+    seed: int | None = None,
+) -> Built:
+    """TextSign (``trap=False``, the grid source of the Sign experiment) or SignWithTrap (Fig. 10)."""
     from torchrl_nrt.envs import load_rm
 
-    return Built(env=SignEnv(trap=trap, **options), rm=load_rm(name), conditions=_conditions(trap))
+    env = SignEnv(
+        size=size,
+        layout=layout,
+        trap=trap,
+        max_steps=max_steps,
+        naive_shaping=naive_shaping,
+        batch_size=batch_size,
+        device=device,
+        seed=seed,
+    )
+    return Built(env=env, rm=load_rm(name), conditions=_conditions(trap))
 
 
-@register("TextSign")
-def make_text_sign(
-    *,
-    size: int = 5,
-    layout: Mapping[str, Sequence[int]] | None = None,
-    max_steps: int = 100,
-    naive_shaping: bool = False,
-    batch_size: Sequence[int] = (),
-    device: Any = None,
-    seed: int | None = None,
-) -> Built:
-    """TextSign (the grid source of the Sign experiment)."""
-    options = dict(size=size, layout=layout, max_steps=max_steps, naive_shaping=naive_shaping)
-    return _sign("TextSign", False, {**options, "batch_size": batch_size, "device": device, "seed": seed})
-
-
-@register("SignWithTrap")
-def make_sign_with_trap(
-    *,
-    size: int = 5,
-    layout: Mapping[str, Sequence[int]] | None = None,
-    max_steps: int = 100,
-    naive_shaping: bool = False,
-    batch_size: Sequence[int] = (),
-    device: Any = None,
-    seed: int | None = None,
-) -> Built:
-    """SignWithTrap (Fig. 10): TextSign with a trap cell."""
-    options = dict(size=size, layout=layout, max_steps=max_steps, naive_shaping=naive_shaping)
-    return _sign("SignWithTrap", True, {**options, "batch_size": batch_size, "device": device, "seed": seed})
+register("TextSign")(functools.partial(_make_sign, "TextSign", False))
+register("SignWithTrap")(functools.partial(_make_sign, "SignWithTrap", True))
