@@ -8,6 +8,8 @@ Measured, per machine (A.2.2 NChain and A.3 HalfCheetah from ``tests/data``) and
   time step from a Python loop, the way classic reward-machine libraries step. It receives the true
   propositions as Python ``frozenset`` objects, built outside the timed region (one shared object
   per distinct label vector, so their hashes are cached: the reference's best case);
+* **compiled + torch.compile**: the same step wrapped in ``torch.compile`` (inductor fuses the bit
+  packing and the gathers into one CPU kernel; compiled once per batch shape, before timing);
 * **reference, tensor stream**: the same stepper fed from the label tensor itself, as it would be
   inside a TorchRL env: each step converts ``labels[t]`` to Python (``tolist``) and builds each
   env's set of true propositions in the timed loop.
@@ -77,7 +79,14 @@ def to_frozensets(labels: torch.Tensor, props: tuple[str, ...]) -> list[list[fro
     return [[canonical[c] for c in row] for row in codes.tolist()]
 
 
-def run_compiled(compiled: CompiledRewardMachine, u0: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+class FusedStep:
+    """``torch.compile`` of a compiled machine's step (one kernel per batch shape); ``.step`` as the original."""
+
+    def __init__(self, compiled: CompiledRewardMachine) -> None:
+        self.step = torch.compile(compiled.step, dynamic=False)
+
+
+def run_compiled(compiled: CompiledRewardMachine | FusedStep, u0: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     """Steps the whole batch through the stream; returns the final state indices."""
     u = u0
     for t in range(labels.shape[0]):
@@ -142,6 +151,8 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
     ref_u0 = [rm.initial_index] * batch
     with torch.inference_mode():
         t_compiled = best_seconds(lambda: run_compiled(compiled, u0, labels), args.repeats)
+    fused = FusedStep(compiled)
+    t_fused = best_seconds(lambda: run_compiled(fused, u0, labels), args.repeats)
     t_reference = best_seconds(lambda: run_reference(stepper, ref_u0, props), args.repeats)
     t_stream = best_seconds(lambda: run_reference_from_tensor(stepper, ref_u0, labels, rm.propositions), args.repeats)
     n = args.steps * batch
@@ -153,6 +164,9 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
         "compiled_per_s": n / t_compiled,
         "reference_per_s": n / t_reference,
         "ratio": t_reference / t_compiled,
+        "fused_per_s": n / t_fused,
+        "ratio_fused_stream": t_stream / t_fused,
+        "ratio_fused": t_reference / t_fused,
         "reference_stream_per_s": n / t_stream,
         "ratio_stream": t_stream / t_compiled,
         "traces_equal": equal,
@@ -162,13 +176,14 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
 def markdown_table(rows: list[dict[str, object]]) -> str:
     """The results as a markdown table."""
     lines = [
-        "| machine | batch | compiled (transitions/s) | reference, pre-built sets | ratio | reference, tensor stream | ratio |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| machine | batch | compiled (transitions/s) | + torch.compile | reference, pre-built sets | ratio (compiled / + torch.compile) | reference, tensor stream | ratio (compiled / + torch.compile) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['machine']} | {r['batch']} | {r['compiled_per_s']:.3g} | {r['reference_per_s']:.3g} "
-            f"| {r['ratio']:.3g}x | {r['reference_stream_per_s']:.3g} | {r['ratio_stream']:.3g}x |"
+            f"| {r['machine']} | {r['batch']} | {r['compiled_per_s']:.3g} | {r['fused_per_s']:.3g} | {r['reference_per_s']:.3g} "
+            f"| {r['ratio']:.3g}x / {r['ratio_fused']:.3g}x | {r['reference_stream_per_s']:.3g} "
+            f"| {r['ratio_stream']:.3g}x / {r['ratio_fused_stream']:.3g}x |"
         )
     return "\n".join(lines)
 
