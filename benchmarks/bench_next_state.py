@@ -80,10 +80,10 @@ def to_frozensets(labels: torch.Tensor, props: tuple[str, ...]) -> list[list[fro
 
 
 class FusedStep:
-    """``torch.compile`` of a compiled machine's step (one kernel per batch shape); ``.step`` as the original."""
+    """Wraps :meth:`CompiledRewardMachine.fused_step` with the ``.step`` name ``run_compiled`` calls."""
 
     def __init__(self, compiled: CompiledRewardMachine) -> None:
-        self.step = torch.compile(compiled.step, dynamic=False)
+        self.step = compiled.fused_step()
 
 
 def run_compiled(compiled: CompiledRewardMachine | FusedStep, u0: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

@@ -103,3 +103,14 @@ def test_cuda_stepping_matches_cpu(nchain_rm):
     gpu = nchain_rm.step(u.cuda(), labels.cuda())
     assert gpu[0].device.type == "cuda"
     assert torch.equal(cpu[0], gpu[0].cpu()) and torch.equal(cpu[1], gpu[1].cpu())
+
+
+def test_fused_step_matches_eager(nchain_rm):
+    compiled = nchain_rm.compile()
+    fused = compiled.fused_step()
+    gen = torch.Generator().manual_seed(0)
+    u = torch.randint(len(nchain_rm.states), (512,), generator=gen)
+    labels = torch.rand(512, len(nchain_rm.propositions), generator=gen) < 0.3
+    eager = compiled.step(u, labels)
+    out = fused(u, labels)
+    assert torch.equal(out[0], eager[0]) and torch.equal(out[1], eager[1])

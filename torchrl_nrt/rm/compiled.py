@@ -26,6 +26,7 @@ Examples:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import torch
@@ -146,3 +147,11 @@ class CompiledRewardMachine(nn.Module):
         """``(next state indices, transition ids)`` from state indices ``u`` on ``labels``."""
         transition = self.transition(u, labels)
         return self.transition_target[transition], transition
+
+    def fused_step(self) -> Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
+        """:meth:`step` through ``torch.compile``: one fused kernel per batch shape, compiled on first use.
+
+        Worth it for large batches (on the project's CPU machine about twice the eager throughput at
+        4096 envs, see ``benchmarks/bench_next_state.py``); slower than eager below ~1000 envs.
+        """
+        return torch.compile(self.step, dynamic=False)
