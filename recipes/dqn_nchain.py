@@ -24,7 +24,6 @@ from pathlib import Path
 import torch
 import tqdm
 from tensordict.nn import TensorDictSequential
-from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
@@ -38,7 +37,7 @@ from utils_dqn import (  # noqa: E402  (the recipe's own helpers, next to this f
     make_qvalue_actor,
     uses_translation,
 )
-from utils_common import append_result, load_checkpoint, load_config, make_logger, result_row, save_checkpoint  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, save_checkpoint  # noqa: E402
 from utils_ppo import accepting_indices, target_machine, train_metrics, translated_table  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
@@ -101,14 +100,9 @@ def main(argv: list[str]) -> None:
         "total_frames": remaining,
         "init_random_frames": random_frames,
     }
-    if cfg.collector.num_workers > 1:
-        collector = MultiSyncCollector([make_train_env] * cfg.collector.num_workers, explore, **common)
-    else:
-        collector = Collector(train_env, explore, auto_register_policy_transforms=False, **common)
+    collector = make_collector(cfg, make_train_env, train_env, explore, **common)
     logger = make_logger(cfg, run_dir, exp_name)
-    results = run_dir / "results.jsonl"
-    if not cfg.checkpoint.resume and results.exists():
-        results.unlink()  # a fresh run starts a fresh results file; a resumed one appends
+    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
 
     # ---------------------------------------------------------------- training loop
     start_frames = frames

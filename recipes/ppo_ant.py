@@ -23,7 +23,6 @@ from pathlib import Path
 
 import torch
 import tqdm
-from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
@@ -42,7 +41,7 @@ from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this f
     VARIANTS,
 )
 from plot_results import plot_runs  # noqa: E402
-from utils_common import append_result, load_checkpoint, load_config, make_logger, result_row, save_checkpoint  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, save_checkpoint  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_ppo_ant.yaml"
 
@@ -93,19 +92,14 @@ def main(argv: list[str]) -> None:
     # ---------------------------------------------------------------- collector, buffer, logger
     remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
     common = {"frames_per_batch": cfg.collector.frames_per_batch, "total_frames": remaining}
-    if cfg.collector.num_workers > 1:
-        collector = MultiSyncCollector([make_train_env] * cfg.collector.num_workers, actor, **common)
-    else:
-        collector = Collector(train_env, actor, auto_register_policy_transforms=False, **common)
+    collector = make_collector(cfg, make_train_env, train_env, actor, **common)
     buffer = ReplayBuffer(
         storage=LazyTensorStorage(cfg.collector.frames_per_batch),
         sampler=SamplerWithoutReplacement(),
         batch_size=cfg.loss.mini_batch_size,
     )
     logger = make_logger(cfg, run_dir, exp_name)
-    results = run_dir / "results.jsonl"
-    if not cfg.checkpoint.resume and results.exists():
-        results.unlink()  # a fresh run starts a fresh results file; a resumed one appends
+    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
 
     # ---------------------------------------------------------------- training loop
     num_batches = cfg.collector.frames_per_batch // cfg.loss.mini_batch_size

@@ -23,13 +23,12 @@ from pathlib import Path
 
 import torch
 import tqdm
-from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SACLoss, SoftUpdate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from plot_results import plot_runs  # noqa: E402
-from utils_common import append_result, load_checkpoint, load_config, make_logger, result_row, save_checkpoint  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, save_checkpoint  # noqa: E402
 from utils_dqn import uses_translation  # noqa: E402
 from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
     accepting_indices,
@@ -100,14 +99,9 @@ def main(argv: list[str]) -> None:
         "total_frames": remaining,
         "init_random_frames": random_frames,
     }
-    if cfg.collector.num_workers > 1:
-        collector = MultiSyncCollector([make_train_env] * cfg.collector.num_workers, actor, **common)
-    else:
-        collector = Collector(train_env, actor, auto_register_policy_transforms=False, **common)
+    collector = make_collector(cfg, make_train_env, train_env, actor, **common)
     logger = make_logger(cfg, run_dir, exp_name)
-    results = run_dir / "results.jsonl"
-    if not cfg.checkpoint.resume and results.exists():
-        results.unlink()  # a fresh run starts a fresh results file; a resumed one appends
+    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
 
     # ---------------------------------------------------------------- training loop
     start_frames = frames

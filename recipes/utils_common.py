@@ -9,6 +9,7 @@ from typing import Any
 
 import torch
 import yaml
+from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import ReplayBuffer
 from torchrl.record.loggers import get_logger
 
@@ -107,3 +108,18 @@ def load_checkpoint(path: str | Path, modules: dict[str, Any], buffer: ReplayBuf
     if restored:
         buffer.load_state_dict(state["buffer"])
     return state["frames"], restored
+
+
+def make_collector(cfg: Config, make_env: Any, env: Any, policy: Any, **kwargs: Any) -> Any:
+    """A ``Collector`` on ``env``, or a ``MultiSyncCollector`` of ``collector.num_workers`` envs from ``make_env``."""
+    if cfg.collector.num_workers > 1:
+        return MultiSyncCollector([make_env] * cfg.collector.num_workers, policy, **kwargs)
+    return Collector(env, policy, auto_register_policy_transforms=False, **kwargs)
+
+
+def results_file(run_dir: Path, resumed: bool) -> Path:
+    """``run_dir/results.jsonl``: emptied for a fresh run, kept (appended to) for a resumed one."""
+    path = run_dir / "results.jsonl"
+    if not resumed and path.exists():
+        path.unlink()
+    return path
