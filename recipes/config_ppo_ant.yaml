@@ -16,7 +16,10 @@ env:
 
 nrt:
   source: NChain-F           # the shipped source artifact (torchrl_nrt.envs.load_source), or a path to one
-  gamma: null                # shaping discount γ_R; null: the source's γ
+  shaping: progress         # progress: offset, span = fraction x task reward, γ_R = 1, progress kept at the end
+                            # (the default, docs/shaping_study.md) | paper: Eq. 7 as printed (γ_R = the source's γ)
+  gamma: null                # shaping discount γ_R; null: 1 for progress, the source's γ for paper
+  fraction: 0.5              # progress: the potentials' span as a share of the task reward
   scale: 1.0                 # factor on the translated potentials
   approximate: false         # allow an approximate machine match when no exact one exists
 
@@ -32,6 +35,7 @@ loss:
   critic_coeff: 0.25
   entropy_coeff: 0.0
   loss_critic_type: l2
+  reward_scale: 1.0          # factor on the training reward (value-target scale; advantages are normalised)
   ppo_epochs: 10
   mini_batch_size: 64
 
@@ -50,6 +54,7 @@ eval:
 logger:
   backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)
   project: torchrl_nrt
+  tag: ""                    # appended to the variant in result rows ("ppo-nrt-reward/TAG"): names a study setting
   exp_name: null             # null: <env>-<variant>-s<seed>
   dir: outputs               # logs, checkpoints and results.jsonl go under <dir>/<exp_name>/
 

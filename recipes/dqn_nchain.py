@@ -37,7 +37,7 @@ from utils_dqn import (  # noqa: E402  (the recipe's own helpers, next to this f
     make_qvalue_actor,
     uses_translation,
 )
-from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, save_checkpoint  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, run_name, save_checkpoint  # noqa: E402
 from utils_ppo import accepting_indices, target_machine, train_metrics, translated_table  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
@@ -46,7 +46,7 @@ CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, DQN_VARIANTS)
     torch.manual_seed(cfg.seed)
-    exp_name = cfg.logger.exp_name or f"{cfg.env.name}-{cfg.variant}-s{cfg.seed}"
+    exp_name = cfg.logger.exp_name or run_name(cfg)
     run_dir = Path(cfg.logger.dir) / exp_name
     run_dir.mkdir(parents=True, exist_ok=True)
 

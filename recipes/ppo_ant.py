@@ -41,7 +41,7 @@ from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this f
     VARIANTS,
 )
 from plot_results import plot_runs  # noqa: E402
-from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, save_checkpoint  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, run_name, save_checkpoint  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_ppo_ant.yaml"
 
@@ -49,7 +49,7 @@ CONFIG = Path(__file__).resolve().parent / "config_ppo_ant.yaml"
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, VARIANTS)
     torch.manual_seed(cfg.seed)
-    exp_name = cfg.logger.exp_name or f"{cfg.env.name}-{cfg.variant}-s{cfg.seed}"
+    exp_name = cfg.logger.exp_name or run_name(cfg)
     run_dir = Path(cfg.logger.dir) / exp_name
     run_dir.mkdir(parents=True, exist_ok=True)
 
@@ -78,9 +78,10 @@ def main(argv: list[str]) -> None:
         loss_critic_type=cfg.loss.loss_critic_type,
         normalize_advantage=True,
     )
-    if table is not None:  # train on the translated reward; "reward" stays the task's for logging
-        advantage.set_keys(reward="shaped_reward")
-        loss_module.set_keys(reward="shaped_reward")
+    # train on "train_reward" = reward_scale x (translated or task reward); "reward" stays the task's for logging
+    reward_key = "shaped_reward" if table is not None else "reward"
+    advantage.set_keys(reward="train_reward")
+    loss_module.set_keys(reward="train_reward")
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=1e-5)
 
     # ---------------------------------------------------------------- resume
@@ -111,6 +112,7 @@ def main(argv: list[str]) -> None:
     for data in collector:
         frames += data.numel()
         metrics = train_metrics(data, num_states, accepting, table is not None)
+        data["next", "train_reward"] = data["next", reward_key] * cfg.loss.reward_scale
         visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
         for _ in range(cfg.loss.ppo_epochs):
             with torch.no_grad():

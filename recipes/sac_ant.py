@@ -28,7 +28,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from plot_results import plot_runs  # noqa: E402
-from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, save_checkpoint  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, run_name, save_checkpoint  # noqa: E402
 from utils_dqn import uses_translation  # noqa: E402
 from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
     accepting_indices,
@@ -47,7 +47,7 @@ CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, SAC_VARIANTS)
     torch.manual_seed(cfg.seed)
-    exp_name = cfg.logger.exp_name or f"{cfg.env.name}-{cfg.variant}-s{cfg.seed}"
+    exp_name = cfg.logger.exp_name or run_name(cfg)
     run_dir = Path(cfg.logger.dir) / exp_name
     run_dir.mkdir(parents=True, exist_ok=True)
 

@@ -69,11 +69,17 @@ def make_logger(cfg: Config, run_dir: Path, exp_name: str) -> Any:
     return logger
 
 
+def run_name(cfg: Config) -> str:
+    """``<env>-<variant>[-<tag>]-s<seed>``: the default experiment name."""
+    tag = f"-{cfg.logger.tag}" if cfg.logger.tag else ""
+    return f"{cfg.env.name}-{cfg.variant}{tag}-s{cfg.seed}"
+
+
 def result_row(cfg: Config, frames: int, metrics: dict[str, float]) -> dict[str, Any]:
     """One evaluation row of ``results.jsonl`` (the keys of ``ppo_ant.py``'s rows)."""
     return {
         "task": cfg.env.name,
-        "variant": cfg.variant,
+        "variant": f"{cfg.variant}/{cfg.logger.tag}" if cfg.logger.tag else cfg.variant,
         "seed": cfg.seed,
         "frames": frames,
         "eval_success_rate": metrics["eval/success_rate"],

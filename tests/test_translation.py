@@ -234,7 +234,7 @@ def test_eq8_translated_sums_equal_the_source_sums_along_mapped_trajectories(sou
     gamma = 0.9
     pots = machine_values(src, gamma)
     found = match(src, tgt)
-    table = translate(pots, found, tgt, gamma=gamma, scale=2.0)
+    table = translate(pots, found, tgt, gamma=gamma, scale=2.0, shaping="paper")
     compiled = tgt.compile()
     gen = torch.Generator().manual_seed(0)
     for _ in range(20):
@@ -264,7 +264,7 @@ def test_translated_table_runs_in_the_target_env():
     from torchrl_nrt.transforms import RewardMachineReward
 
     src, tgt = load_rm("NChain-5"), load_rm("NChain-9")
-    table = translate(machine_values(src, 0.9), match(src, tgt), tgt, gamma=0.9)
+    table = translate(machine_values(src, 0.9), match(src, tgt), tgt, gamma=0.9, shaping="paper")
     env = make_env("NChain-9")
     env.append_transform(RewardMachineReward(table))
     check_env_specs(env, break_when_any_done="both")
@@ -325,12 +325,18 @@ def test_cli_match_json_and_failure():
 def test_cli_translate_writes_a_table(tmp_path):
     art = SourceArtifact.from_potentials(machine_values(load_rm("NChain-F"), 0.9), {"env": "NChain-F"}).save(tmp_path / "s.json")
     out = tmp_path / "t.json"
-    result = nrt("translate", "--source", str(art), "--target", machine_file("SparseHalfCheetah"), "-o", str(out), "--scale", "0.5")
+    result = nrt("translate", "--source", str(art), "--target", machine_file("SparseHalfCheetah"), "-o", str(out), "--scale", "0.5", "--shaping", "paper")
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
     table = RewardTable.from_json(data)
     assert table.potentials.tolist()[5] == 0.0 and table.potentials[4].item() == pytest.approx(0.5 * 900.0)
+    assert table.gamma == pytest.approx(0.9) and table.terminal_potential == "zero"
     assert data["match"]["kind"] == "homomorphic"
+    result = nrt("translate", "--source", str(art), "--target", machine_file("SparseHalfCheetah"), "-o", str(out), "--fraction", "0.2")
+    assert result.returncode == 0, result.stderr
+    table = RewardTable.from_json(json.loads(out.read_text()))
+    assert table.potentials.tolist()[0] == 0.0 and table.potentials[4].item() == pytest.approx(0.2 * 1000.0)
+    assert table.gamma == 1.0 and table.terminal_potential == "keep"
 
 
 @pytest.mark.parametrize("name", ["NChain-5", "NChain-F", "TextSign", "SignWithTrap"])
@@ -392,3 +398,71 @@ def test_random_machines_embed_homomorphically_into_a_longer_copy(rm, seed):
             assert_valid(source, target, m, "homomorphic")
         chosen = match(source, target)
         assert_valid(source, target, chosen.state_map, chosen.kind)
+
+
+# ---------------------------------------------------------------- progress shaping (the default)
+@pytest.mark.parametrize(("source", "target"), [("NChain-F", "SparseHalfCheetah"), ("NChain-5", "NChain-9"), ("TextSign", "SignWithTrap")])
+def test_progress_potentials_start_at_zero_keep_the_order_and_span_the_fraction(source, target):
+    src, tgt = load_rm(source), load_rm(target)
+    pots = machine_values(src, 0.9)
+    found = match(src, tgt)
+    paper = translate(pots, found, tgt, gamma=0.9, shaping="paper")
+    table = translate(pots, found, tgt, fraction=0.25)
+    kinds = state_kinds(tgt)
+    phi = dict(zip(tgt.states, table.potentials.tolist()))
+    raw = dict(zip(tgt.states, paper.potentials.tolist()))
+    inner = [s for s in tgt.states if kinds[s] in ("initial", "inner") and found.state_map.get(s) is not None]
+    assert phi[tgt.initial_state] == 0.0 and table.gamma == 1.0 and table.terminal_potential == "keep"
+    for a in inner:  # the source's ordering of states is kept (an affine map with a positive factor)
+        for b in inner:
+            assert (phi[a] > phi[b]) == (raw[a] > raw[b])
+    task = max(e.reward.coefficients[0] for e in tgt.edges)
+    assert max(phi[s] for s in inner) - min(phi[s] for s in inner) == pytest.approx(0.25 * task, rel=1e-5)
+    for s, kind in kinds.items():
+        if kind == "accepting":
+            assert phi[s] == pytest.approx(max(phi[i] for i in inner))
+        if kind == "failing" and found.state_map.get(s) is not None:
+            assert phi[s] == pytest.approx(min(phi[i] for i in inner))
+
+
+def test_progress_shaping_sums_to_the_progress_made_even_on_termination():
+    src, tgt = load_rm("NChain-F"), load_rm("SparseHalfCheetah")
+    table = translate(machine_values(src, 0.9), match(src, tgt), tgt)
+    compiled = tgt.compile()
+    gen = torch.Generator().manual_seed(1)
+    for episode in range(30):
+        u = torch.tensor(tgt.initial_index)
+        total = 0.0
+        for step in range(40):
+            labels = torch.rand(len(tgt.propositions), generator=gen) < 0.4
+            u_next, t = compiled.step(u, labels)
+            # the env may also terminate on its own (e.g. an unhealthy Ant): the progress is kept
+            ended = bool(compiled.terminal[u_next]) or (episode % 3 == 0 and step == 10)
+            total += float(table.reward(u, u_next, t, torch.tensor(ended), control=torch.tensor(0.0)))
+            u = u_next
+            if ended:
+                break
+        assert total == pytest.approx(float(table.potentials[u] - table.potentials[tgt.initial_index]), abs=1e-3)
+        assert total >= 0.0
+
+
+def test_translate_rejects_bad_options():
+    src, tgt = load_rm("NChain-F"), load_rm("SparseAnt")
+    pots, found = machine_values(src, 0.9), match(src, tgt)
+    with pytest.raises(RewardTableError, match=r"shaping must be one of \('progress', 'paper'\), got 'potential'"):
+        translate(pots, found, tgt, shaping="potential")
+    with pytest.raises(RewardTableError, match=r"shaping='paper' needs gamma"):
+        translate(pots, found, tgt, shaping="paper")
+    with pytest.raises(RewardTableError, match=r"fraction must be a positive number, got -1.0"):
+        translate(pots, found, tgt, fraction=-1.0)
+
+
+def test_terminal_potential_is_checked_and_round_trips_through_json():
+    src, tgt = load_rm("NChain-F"), load_rm("SparseAnt")
+    table = translate(machine_values(src, 0.9), match(src, tgt), tgt)
+    again = RewardTable.from_json(table.to_json(tgt))
+    assert again.terminal_potential == "keep" and torch.equal(again.potentials, table.potentials)
+    old = {k: v for k, v in table.to_json().items() if k != "terminal_potential"}  # a table written before the option
+    assert RewardTable.from_json(old).terminal_potential == "zero"
+    with pytest.raises(RewardTableError, match=r"terminal_potential must be one of \('zero', 'keep'\), got 'drop'"):
+        RewardTable(table.coefficients, table.shaping, table.potentials, 1.0, "drop")

@@ -5,7 +5,7 @@ Usage::
     nrt check FILE [--strict] [--json] [--propositions a,b,c] [--exclusive a,c ...]
     nrt draw FILE -o OUT.png [--match TARGET [--approximate]]
     nrt match SOURCE TARGET [--json] [--approximate]
-    nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--gamma G] [--scale S] [--approximate]
+    nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--shaping progress|paper] [--gamma G] [--scale S] [--fraction F] [--approximate]
     nrt generate --env-description FILE --base-url URL --model NAME -o OUT_DIR [--key NAME[:SIZE][=TEXT] ...]
                  [--env ENV] [--name NAME] [--max-attempts N] [--dry-run] [--api-key-env VAR] [--timeout S]
 
@@ -83,8 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
     trans.add_argument("--source", required=True, help="a source artifact (JSON, from the source recipe)")
     trans.add_argument("--target", required=True, help="the target machine (.rm)")
     trans.add_argument("-o", "--output", required=True, help="the table (JSON)")
-    trans.add_argument("--gamma", type=float, default=None, help="shaping discount (default: the source's)")
+    trans.add_argument(
+        "--shaping", choices=("progress", "paper"), default="progress", help="progress milestones (default) or Eq. 7 as printed"
+    )
+    trans.add_argument("--gamma", type=float, default=None, help="shaping discount (default: 1 for progress, the source's for paper)")
     trans.add_argument("--scale", type=float, default=1.0, help="factor on the translated potentials")
+    trans.add_argument("--fraction", type=float, default=0.5, help="progress: the potentials' span as a share of the task reward")
     trans.add_argument("--approximate", action="store_true", help="fall back to an approximate map")
     _generate_args(sub.add_parser("generate", help="generate a machine and its labeler with a language model"))
     return parser
@@ -187,8 +191,10 @@ def _translate(args: argparse.Namespace) -> int:
     artifact = SourceArtifact.load(args.source)
     target = _read(args.target)
     found = match(artifact.rm, target, approximate=args.approximate)
-    gamma = artifact.gamma if args.gamma is None else args.gamma
-    table = translate(artifact.potentials, found, target, gamma=gamma, scale=args.scale)
+    gamma = artifact.gamma if args.gamma is None and args.shaping == "paper" else args.gamma
+    table = translate(
+        artifact.potentials, found, target, gamma=gamma, scale=args.scale, shaping=args.shaping, fraction=args.fraction
+    )
     out = Path(args.output)
     out.write_text(json.dumps({**table.to_json(target), "match": found.to_json()}, indent=2) + "\n", encoding="utf-8")
     print(f"{found.kind} match; wrote {out}")

@@ -7,9 +7,12 @@ A table holds, per transition id (edges in text order, then one "stay" per state
 * ``shaping[t]``: whether the transition also pays the potential-based term (Eq. 4 of the paper)
   ``γ·φ(u')·(1 − terminated) − φ(u)``.
 
-The potential of the next state counts as 0 when the step *terminated* (an RM terminal state or
-the env's own termination) and is kept on truncation, so over an episode the shaping terms
-telescope: ``Σ_t γ^t F_t = γ^T φ(u_T)·(1 − terminated_T) − φ(u_0)``.
+With ``terminal_potential="zero"`` (the paper's, policy-invariant reading) the potential of the
+next state counts as 0 when the step *terminated* (an RM terminal state or the env's own
+termination) and is kept on truncation, so over an episode the shaping terms telescope:
+``Σ_t γ^t F_t = γ^T φ(u_T)·(1 − terminated_T) − φ(u_0)``. With ``terminal_potential="keep"`` the
+next state's own potential is used on every step, terminated or not (the progress shaping of
+:func:`~torchrl_nrt.translation.translate`: reaching the goal or dying keeps the progress made).
 
 Constant machine rewards, potential shaping and translated tables are all tables.
 
@@ -34,9 +37,10 @@ from torch import nn
 from torchrl_nrt.errors import RewardTableError
 from torchrl_nrt.rm.machine import RewardMachine
 
-__all__ = ["TABLE_FORMAT", "RewardTable", "potentials_tensor"]
+__all__ = ["TABLE_FORMAT", "TERMINAL_POTENTIALS", "RewardTable", "potentials_tensor"]
 
 TABLE_FORMAT = "torchrl_nrt.table/1"
+TERMINAL_POTENTIALS = ("zero", "keep")
 
 
 def potentials_tensor(rm: RewardMachine, potentials: Mapping[int, float] | Sequence[float] | torch.Tensor) -> torch.Tensor:
@@ -76,13 +80,20 @@ class RewardTable(nn.Module):
         shaping: ``[T]`` bool, the transitions that pay the potential term.
         potentials: ``[U]`` potential per state index.
         gamma: the shaping discount γ_R.
+        terminal_potential: ``"zero"`` (φ(next) = 0 on termination) or ``"keep"`` (φ(next) always).
 
     Raises:
-        RewardTableError: on inconsistent shapes or a γ outside ``[0, 1]``.
+        RewardTableError: on inconsistent shapes, a γ outside ``[0, 1]`` or an unknown
+            ``terminal_potential``.
     """
 
     def __init__(
-        self, coefficients: torch.Tensor, shaping: torch.Tensor, potentials: torch.Tensor, gamma: float = 1.0
+        self,
+        coefficients: torch.Tensor,
+        shaping: torch.Tensor,
+        potentials: torch.Tensor,
+        gamma: float = 1.0,
+        terminal_potential: str = "zero",
     ) -> None:
         super().__init__()
         coefficients = torch.as_tensor(coefficients, dtype=torch.float32)
@@ -98,7 +109,12 @@ class RewardTable(nn.Module):
             raise RewardTableError(f"potentials must be a vector, got shape {tuple(potentials.shape)!r}")
         if not (0.0 <= gamma <= 1.0) or not math.isfinite(gamma):
             raise RewardTableError(f"gamma must lie in [0, 1], got {gamma!r}")
+        if terminal_potential not in TERMINAL_POTENTIALS:
+            raise RewardTableError(
+                f"terminal_potential must be one of {TERMINAL_POTENTIALS!r}, got {terminal_potential!r}"
+            )
         self.gamma = float(gamma)
+        self.terminal_potential = terminal_potential
         self.register_buffer("coefficients", coefficients)
         self.register_buffer("shaping", shaping)
         self.register_buffer("potentials", potentials)
@@ -191,7 +207,9 @@ class RewardTable(nn.Module):
         out = self.edge_reward(transition, control, forward)
         if self._shaping_mode == "none":
             return out
-        next_potential = torch.where(terminated.reshape(transition.shape), 0.0, self.potentials[u_next])
+        next_potential = self.potentials[u_next]
+        if self.terminal_potential == "zero":
+            next_potential = torch.where(terminated.reshape(transition.shape), 0.0, next_potential)
         shaped = self.gamma * next_potential - self.potentials[u]
         if self._shaping_mode == "some":
             shaped = self.shaping_weight[transition] * shaped
@@ -202,6 +220,7 @@ class RewardTable(nn.Module):
         out: dict[str, object] = {
             "format": TABLE_FORMAT,
             "gamma": self.gamma,
+            "terminal_potential": self.terminal_potential,
             "coefficients": self.coefficients.tolist(),
             "shaping": self.shaping.tolist(),
             "potentials": self.potentials.tolist(),
@@ -228,7 +247,11 @@ class RewardTable(nn.Module):
             torch.tensor(data["shaping"], dtype=torch.bool),
             torch.tensor(data["potentials"], dtype=torch.float32),
             float(data["gamma"]),  # type: ignore[arg-type]
+            str(data.get("terminal_potential", "zero")),  # tables written before the option: "zero"
         )
 
     def extra_repr(self) -> str:
-        return f"transitions={self.num_transitions}, states={self.num_states}, gamma={self.gamma}"
+        return (
+            f"transitions={self.num_transitions}, states={self.num_states}, gamma={self.gamma}, "
+            f"terminal_potential={self.terminal_potential!r}"
+        )

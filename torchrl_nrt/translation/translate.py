@@ -1,23 +1,40 @@
-"""Translated reward tables (paper Eq. 7 and Eq. 9).
+"""Translated reward tables (paper Eq. 7 and Eq. 9), in two readings.
 
 Given source potentials ``φ_x`` (per source state), a match ``g`` (target state → source state)
-and the target machine, the target's table pays on every transition ``u → u'``:
+and the target machine, the target's table pays on every transition ``u → u'`` between mapped
+states a potential term read through the map (Eq. 7), and the target machine's own edge reward
+elsewhere (Eq. 9). The env's reward is added by
+:class:`~torchrl_nrt.transforms.RewardMachineReward` (Eq. 3).
 
-* ``scale · (γ φ_x(g(u'))·(1 − terminated) − φ_x(g(u)))`` when both ``u`` and ``u'`` are mapped
-  (Eq. 7: the source's potential-based reward, read through the map), and
-* the target machine's own edge reward otherwise (Eq. 9).
+``shaping="paper"`` is Eq. 7 as printed: ``scale · (γ_R φ_x(g(u'))·(1 − terminated) − φ_x(g(u)))``
+with γ_R the source's discount. It is policy-invariant when γ_R equals the agent's γ, and on
+sparse MuJoCo it does not learn (docs/shaping_study.md): the per-step term ``(γ_R − 1)·φ`` grows
+with every checkpoint passed.
 
-The env's reward is added by :class:`~torchrl_nrt.transforms.RewardMachineReward` (Eq. 3).
+``shaping="progress"`` (the default) keeps the source's *ordering* of states and turns it into
+progress milestones (docs/shaping_study.md gives the measurements behind each choice):
+
+* offset: ``φ ← φ − φ(u0)``, so the start has potential 0 and there is no per-step drift;
+* accepting terminals take the largest potential of the mapped non-terminal states (Eq. 5 gives
+  terminals 0, which would take all progress back at the goal); failing terminals the smallest;
+* scale: the potentials span ``fraction ·`` the target machine's largest constant edge reward
+  (the task reward, e.g. 1000 at the goal), times ``scale``;
+* γ_R = 1 and ``terminal_potential="keep"``: passing a checkpoint pays ``φ(u') − φ(u)`` once, and
+  an episode ends (goal, failure, truncation) without taking the progress back.
 
 Examples:
     >>> from torchrl_nrt.envs import load_rm
     >>> from torchrl_nrt.translation import match
     >>> from torchrl_nrt.translation.potentials import machine_values
     >>> src, tgt = load_rm("NChain-F"), load_rm("SparseHalfCheetah")
-    >>> table = translate(machine_values(src, 0.9), match(src, tgt), tgt, gamma=0.9)
-    >>> [round(v, 1) for v in table.potentials.tolist()]
+    >>> paper = translate(machine_values(src, 0.9), match(src, tgt), tgt, gamma=0.9, shaping="paper")
+    >>> [round(v, 1) for v in paper.potentials.tolist()]
     [590.5, 656.1, 729.0, 810.0, 900.0, 0.0]
+    >>> progress = translate(machine_values(src, 0.9), match(src, tgt), tgt)
+    >>> [round(v, 1) for v in progress.potentials.tolist()], progress.gamma, progress.terminal_potential
+    ([0.0, 106.0, 223.8, 354.6, 500.0, 500.0], 1.0, 'keep')
 """
+
 
 from __future__ import annotations
 
@@ -29,10 +46,12 @@ import torch
 from torchrl_nrt.errors import RewardTableError
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.translation.matching import RMMatch
+from torchrl_nrt.translation.matching import RMMatch, state_kinds
 from torchrl_nrt.translation.potentials import Potentials
 
-__all__ = ["translate"]
+__all__ = ["SHAPINGS", "translate"]
+
+SHAPINGS = ("progress", "paper")
 
 
 def translate(
@@ -40,8 +59,10 @@ def translate(
     matched: RMMatch,
     target: RewardMachine,
     *,
-    gamma: float,
+    gamma: float | None = None,
     scale: float = 1.0,
+    shaping: str = "progress",
+    fraction: float = 0.5,
 ) -> RewardTable:
     """The target's reward table from source potentials through ``matched`` (Eq. 7, Eq. 9).
 
@@ -49,22 +70,49 @@ def translate(
         source: source potentials (:class:`Potentials`, or source state id → potential).
         matched: a match from :func:`~torchrl_nrt.translation.match` (target → source states).
         target: the target machine.
-        gamma: the shaping discount γ_R.
+        gamma: the shaping discount γ_R; ``None``: 1.0 for ``"progress"``; required for ``"paper"``
+            (pass the source's γ to follow the paper).
         scale: a factor on the translated potentials.
+        shaping: ``"progress"`` (default) or ``"paper"`` (see the module docstring).
+        fraction: ``"progress"`` only: the potentials' span as a share of the target machine's
+            largest constant edge reward (ignored when the machine pays no positive constant).
 
     Raises:
         RewardTableError: the map names an unknown state, a mapped source state has no potential
-            (never visited by the source agent), or ``scale`` is not finite.
+            (never visited by the source agent), ``scale`` or ``fraction`` is not finite, ``shaping``
+            is unknown, or ``"paper"`` is asked for without ``gamma``.
     """
     phi = source.as_dict() if isinstance(source, Potentials) else dict(source)
+    if shaping not in SHAPINGS:
+        raise RewardTableError(f"shaping must be one of {SHAPINGS!r}, got {shaping!r}")
     if not math.isfinite(scale):
         raise RewardTableError(f"scale must be finite, got {scale!r}")
+    if not (math.isfinite(fraction) and fraction > 0):
+        raise RewardTableError(f"fraction must be a positive number, got {fraction!r}")
+    if shaping == "paper" and gamma is None:
+        raise RewardTableError("shaping='paper' needs gamma (the source's discount, to follow the paper)")
     unknown = sorted(set(matched.state_map) - set(target.states))
     if unknown:
         raise RewardTableError(f"the match names target states {unknown!r} that the target machine lacks")
-    potentials = torch.zeros(len(target.states))
-    mapped = torch.zeros(len(target.states), dtype=torch.bool)
-    for i, state in enumerate(target.states):
+    raw = _mapped_potentials(phi, matched, target)
+    own = RewardTable.from_machine(target).coefficients
+    shaping_mask = torch.zeros(target.num_transitions, dtype=torch.bool)
+    for t in range(target.num_transitions):
+        a, b = target.transition_endpoints(t)
+        shaping_mask[t] = a in raw and b in raw
+    coefficients = torch.where(shaping_mask.unsqueeze(-1), torch.zeros_like(own), own)
+    if shaping == "paper":
+        values = {s: scale * v for s, v in raw.items()}
+        return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), float(gamma), "zero")  # type: ignore[arg-type]
+    values = _progress_potentials(raw, target, fraction)
+    values = {s: scale * v for s, v in values.items()}
+    return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), 1.0 if gamma is None else gamma, "keep")
+
+
+def _mapped_potentials(phi: Mapping[int, float], matched: RMMatch, target: RewardMachine) -> dict[int, float]:
+    """Target state → the source potential of its image, for every mapped target state."""
+    out: dict[int, float] = {}
+    for state in target.states:
         src = matched.state_map.get(state)
         if src is None:
             continue
@@ -74,12 +122,30 @@ def translate(
                 f"target state {state!r} maps to source state {src!r}, which has no potential "
                 "(never visited by the source agent?)"
             )
-        potentials[i] = scale * value
-        mapped[i] = True
-    own = RewardTable.from_machine(target).coefficients
-    shaping = torch.zeros(target.num_transitions, dtype=torch.bool)
-    for t in range(target.num_transitions):
-        a, b = target.transition_endpoints(t)
-        shaping[t] = bool(mapped[target.state_index(a)] and mapped[target.state_index(b)])
-    coefficients = torch.where(shaping.unsqueeze(-1), torch.zeros_like(own), own)
-    return RewardTable(coefficients, shaping, potentials, gamma)
+        out[state] = float(value)
+    return out
+
+
+def _progress_potentials(raw: Mapping[int, float], target: RewardMachine, fraction: float) -> dict[int, float]:
+    """Offset to φ(u0) = 0, terminals set from the inner states, span fitted to the task reward."""
+    kinds = state_kinds(target)
+    inner = {s: v for s, v in raw.items() if kinds[s] in ("initial", "inner")}
+    if not inner:
+        return {s: 0.0 for s in raw}
+    base = inner.get(target.initial_state, min(inner.values()))
+    shifted = {s: v - base for s, v in inner.items()}
+    top, bottom = max(shifted.values()), min(shifted.values())
+    for s in raw:
+        if kinds[s] == "accepting":
+            shifted[s] = top
+        elif kinds[s] == "failing":
+            shifted[s] = bottom
+    task = max((e.reward.coefficients[0] for e in target.edges), default=0.0)
+    span = top - bottom
+    factor = fraction * task / span if task > 0 and span > 0 else 1.0
+    return {s: factor * v for s, v in shifted.items()}
+
+
+def _as_tensor(values: Mapping[int, float], target: RewardMachine) -> torch.Tensor:
+    """A ``[U]`` potential vector in state-index order (0 for unmapped states)."""
+    return torch.tensor([values.get(s, 0.0) for s in target.states], dtype=torch.float32)
