@@ -9,14 +9,17 @@ Three arms, measured side by side in one run:
   ``RewardMachineTransform`` + ``RewardMachineReward`` (the A.3 machine's own rewards, which read
   ``reward_ctrl``) + ``RewardMachineStateObservation``, on the shipped A.3 machine (``load_rm("SparseAnt")``);
 * **(d) four no-ops**: four transforms that each write one constant key, the floor cost of any
-  four-transform stack in TorchRL's ``Compose`` (context for the ratio).
+  four-transform stack in TorchRL's ``Compose`` (context for the ratio);
+* **(e) fused stack**: the same four stages as one :class:`~torchrl_nrt.transforms.RewardMachineStack`
+  (one fused step; the labels and transition id kept local, so two entries fewer);
+* **(f) fused, all entries**: (e) writing the labels and transition id too (the fused step alone).
 
 Each timed run is ``env.rollout(--steps, policy, break_when_any_done=False)`` with a
 ``RandomPolicy`` over the same action spec (the same sampling cost in each arm) after seeding torch
 and the env with ``--seed``, so every arm replays the same trajectory (checked: "trajectories
 equal"). The arms are interleaved over ``--repeats`` rounds, in a rotating order, to cancel drift.
-Reported: the median µs/step of each arm, the overheads (b − a) and (c − a) as medians of the
-per-round paired differences, and the ratio (c − a) / (b − a) (project target: <= 1.5). Each arm is
+Reported: the median µs/step of each arm, the overheads (x − a) as medians of the per-round paired
+differences, and the ratios (x − a) / (b − a) (project target for the RM stack: <= 1.5). Each arm is
 checked once with ``torchrl.envs.utils.check_env_specs`` and warmed up before timing. No assertion
 is made on the timings.
 
@@ -50,12 +53,13 @@ from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms import (
     LabelingTransform,
     RewardMachineReward,
+    RewardMachineStack,
     RewardMachineStateObservation,
     RewardMachineTransform,
 )
 
 THRESHOLDS = {"c": 2.0, "e": 4.0, "f": 6.0, "g": 8.0, "a": 10.0}
-ARMS = ("bare", "StepCounter", "RM stack", "4 no-ops")
+ARMS = ("bare", "StepCounter", "RM stack", "4 no-ops", "fused stack", "fused, all entries")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -80,11 +84,21 @@ def base_env(name: str) -> GymEnv:
     return env
 
 
+def conditions() -> dict[str, dict[str, object]]:
+    """The five ``x_position`` thresholds of the A.3 machine."""
+    return {p: {"key": "x_position", "op": ">", "value": v} for p, v in THRESHOLDS.items()}
+
+
+def fused_stack(rm: RewardMachine, *, all_entries: bool) -> RewardMachineStack:
+    """The same four stages as :func:`rm_stack`, fused."""
+    table = RewardTable.from_machine(rm)
+    return RewardMachineStack(rm, conditions(), table, write_labels=all_entries, write_transition=all_entries)
+
+
 def rm_stack(rm: RewardMachine) -> Compose:
     """Labeler + RM state + RM reward + one-hot RM state observation."""
-    conditions = {p: {"key": "x_position", "op": ">", "value": v} for p, v in THRESHOLDS.items()}
     return Compose(
-        LabelingTransform(rm, conditions),
+        LabelingTransform(rm, conditions()),
         RewardMachineTransform(rm),
         RewardMachineReward(RewardTable.from_machine(rm)),
         RewardMachineStateObservation(rm),
@@ -116,6 +130,8 @@ def build_arms(name: str, rm: RewardMachine) -> dict[str, EnvBase]:
         "StepCounter": TransformedEnv(base_env(name), StepCounter()),
         "RM stack": TransformedEnv(base_env(name), rm_stack(rm)),
         "4 no-ops": TransformedEnv(base_env(name), Compose(*(NoOp(f"noop_{i}") for i in range(4)))),
+        "fused stack": TransformedEnv(base_env(name), fused_stack(rm, all_entries=False)),
+        "fused, all entries": TransformedEnv(base_env(name), fused_stack(rm, all_entries=True)),
     }
 
 
@@ -157,40 +173,36 @@ def run(args: argparse.Namespace) -> dict[str, object]:
 
 
 def summarize(per_step: dict[str, list[float]], same_trajectory: bool) -> dict[str, object]:
-    """Medians per arm and of the per-round paired overheads."""
-    bare, counter, stack, noops = (per_step[arm] for arm in ARMS)
-    counter_overhead = statistics.median(b - a for a, b in zip(bare, counter))
-    stack_overhead = statistics.median(c - a for a, c in zip(bare, stack))
-    noop_overhead = statistics.median(d - a for a, d in zip(bare, noops))
+    """Medians per arm and of the per-round paired overheads, and the ratios to StepCounter's."""
+    bare = per_step["bare"]
+    overhead = {arm: statistics.median(x - a for a, x in zip(bare, per_step[arm])) for arm in ARMS[1:]}
+    counter = overhead["StepCounter"]
     return {
         "us_per_step": {arm: statistics.median(v) for arm, v in per_step.items()},
         "us_per_step_all": per_step,
-        "stepcounter_overhead_us": counter_overhead,
-        "rm_stack_overhead_us": stack_overhead,
-        "noop_overhead_us": noop_overhead,
-        "noop_ratio": noop_overhead / counter_overhead if counter_overhead > 0 else float("nan"),
-        "ratio": stack_overhead / counter_overhead if counter_overhead > 0 else float("nan"),
+        "overhead_us": overhead,
+        "ratio": {arm: (v / counter if counter > 0 else float("nan")) for arm, v in overhead.items()},
         "trajectories_equal": same_trajectory,
     }
 
 
 def markdown_table(res: dict[str, object]) -> str:
     """The results as a markdown table."""
-    us = res["us_per_step"]
-    return "\n".join(
-        [
-            "| arm | µs/step | overhead vs bare (µs/step) |",
-            "|---|---:|---:|",
-            f"| (a) bare GymEnv + info reader | {us['bare']:.1f} | — |",
-            f"| (b) + StepCounter | {us['StepCounter']:.1f} | {res['stepcounter_overhead_us']:.1f} |",
-            f"| (c) + RM stack (labels, state, reward, one-hot) | {us['RM stack']:.1f} "
-            f"| {res['rm_stack_overhead_us']:.1f} |",
-            f"| (d) + four no-op transforms, one key each (the floor of four transforms) | {us['4 no-ops']:.1f} "
-            f"| {res['noop_overhead_us']:.1f} |",
-            f"| ratio (c − a) / (b − a) | | {res['ratio']:.2f} |",
-            f"| ratio (d − a) / (b − a) | | {res['noop_ratio']:.2f} |",
-        ]
-    )
+    us, overhead, ratio = res["us_per_step"], res["overhead_us"], res["ratio"]
+    labels = {
+        "StepCounter": "(b) + StepCounter",
+        "RM stack": "(c) + RM stack, four transforms (labels, state, reward, one-hot)",
+        "4 no-ops": "(d) + four no-op transforms, one key each",
+        "fused stack": "(e) + RewardMachineStack (the four stages fused; labels, transition kept local)",
+        "fused, all entries": "(f) + RewardMachineStack writing every entry of (c)",
+    }
+    rows = [
+        "| arm | µs/step | overhead vs bare (µs/step) | overhead / StepCounter's |",
+        "|---|---:|---:|---:|",
+        f"| (a) bare GymEnv + info reader | {us['bare']:.1f} | — | — |",
+    ]
+    rows += [f"| {labels[arm]} | {us[arm]:.1f} | {overhead[arm]:.1f} | {ratio[arm]:.2f} |" for arm in ARMS[1:]]
+    return "\n".join(rows)
 
 
 def main(argv: list[str] | None = None) -> None:

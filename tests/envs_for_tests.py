@@ -17,6 +17,7 @@ from torchrl_nrt.testing import ScriptedLabelEnv, scripted_conditions
 from torchrl_nrt.transforms import (
     LabelingTransform,
     RewardMachineReward,
+    RewardMachineStack,
     RewardMachineStateObservation,
     RewardMachineTransform,
 )
@@ -92,3 +93,18 @@ def scripted_column_factory(labels, terminated, rm_text, column):
 
 def scripted_base_column(labels: torch.Tensor, terminated: torch.Tensor, column: int) -> ScriptedLabelEnv:
     return ScriptedLabelEnv(labels[:, column], terminated[:, column])
+
+
+def fused_stack(rm: RewardMachine, conditions: dict, table: RewardTable | None = None, **kwargs) -> RewardMachineStack:
+    """The four stages of :func:`rm_stack` as one :class:`RewardMachineStack` (same default table)."""
+    table = table if table is not None else RewardTable.potential_shaping(rm, torch.linspace(1, 2, len(rm.states)), 0.9)
+    return RewardMachineStack(rm, conditions, table, **kwargs)
+
+
+def counting_env_with_fused_stack(max_steps: int = 6) -> TransformedEnv:
+    return TransformedEnv(CountingEnv(max_steps=max_steps), fused_stack(count_rm(), count_conditions()))
+
+
+def cheetah_with_fused_stack() -> TransformedEnv:
+    rm = cheetah_rm()
+    return TransformedEnv(cheetah_base(), Compose(StepCounter(50), fused_stack(rm, CHEETAH_CONDITIONS, RewardTable.from_machine(rm))))

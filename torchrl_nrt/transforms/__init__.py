@@ -8,6 +8,8 @@ A typical stack, in this order::
         RewardMachineReward(table),             # reward + δ_r -> "shaped_reward"
         RewardMachineStateObservation(rm),      # one_hot(u) -> "rm_state_onehot"
     ))
+
+or all four fused into one step, writing fewer entries: ``RewardMachineStack(rm, conditions, table)``.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from torchrl_nrt.transforms.labeling import LabelFunction, LabelingTransform
 from torchrl_nrt.transforms.rm_observation import RewardMachineStateObservation
 from torchrl_nrt.transforms.rm_reward import RewardMachineReward
 from torchrl_nrt.transforms.rm_state import RewardMachineTransform
+from torchrl_nrt.transforms.stack import RewardMachineStack
 
 __all__ = [
     "RM_LABELS_KEY",
@@ -39,6 +42,7 @@ __all__ = [
     "LabelingTransform",
     "NotOf",
     "RewardMachineReward",
+    "RewardMachineStack",
     "RewardMachineStateObservation",
     "RewardMachineTransform",
     "condition_from_dict",

@@ -1,0 +1,130 @@
+"""RewardMachineStack: the four transforms fused; same results as the Compose, fewer entries."""
+
+from __future__ import annotations
+
+import functools
+import random
+import warnings
+
+import pytest
+import torch
+from torchrl.envs import Compose, ParallelEnv, SerialEnv, StepCounter, TransformedEnv
+from torchrl.envs.utils import check_env_specs
+from torchrl.testing.mocking_classes import CountingBatchedEnv
+
+from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.testing import ScriptedLabelEnv, scripted_conditions
+from torchrl_nrt.transforms import RewardMachineStack
+
+from . import envs_for_tests as E
+from .strategies import random_machine
+
+ENTRIES = ["rm_state", "rm_state_onehot", "shaped_reward", "terminated", "done"]
+
+
+# ---------------------------------------------------------------- specs
+def test_specs_on_mock_env():
+    check_env_specs(E.counting_env_with_fused_stack(), break_when_any_done="both")
+
+
+def test_specs_on_mock_batched_env():
+    base = CountingBatchedEnv(max_steps=torch.tensor([3, 5, 7]), batch_size=[3])
+    check_env_specs(TransformedEnv(base, E.fused_stack(E.count_rm(), E.count_conditions())), break_when_any_done="both")
+
+
+def test_specs_on_real_gym_env():
+    env = E.cheetah_with_fused_stack()
+    check_env_specs(env, break_when_any_done="both")
+    data = env.rollout(20)
+    ctrl = data["next", "reward_ctrl"]
+    assert torch.allclose(data["next", "shaped_reward"].squeeze(-1), data["next", "reward"].squeeze(-1) + ctrl)
+
+
+@pytest.mark.parametrize("cls", [SerialEnv, ParallelEnv])
+def test_specs_inside_and_outside_batched_workers(cls):
+    rm = E.cheetah_rm()
+    inner = cls(2, E.cheetah_with_fused_stack)
+    outer = TransformedEnv(cls(2, E.cheetah_base), Compose(StepCounter(50), E.fused_stack(rm, E.CHEETAH_CONDITIONS, RewardTable.from_machine(rm))))
+    counting = cls(2, functools.partial(E.counting_env_with_fused_stack, 5))
+    try:
+        for env in (inner, outer, counting):
+            check_env_specs(env, break_when_any_done="both")
+        assert outer.rollout(20, break_when_any_done=False)["next", "rm_state"].shape == (2, 20)
+    finally:
+        for env in (inner, outer, counting):
+            env.close()
+
+
+def test_labels_and_transition_are_written_only_when_asked():
+    rm, conditions = E.count_rm(), E.count_conditions()
+    lean = TransformedEnv(E.counting_env(), E.fused_stack(rm, conditions)).rollout(5)
+    assert "rm_labels" not in lean["next"].keys() and "rm_transition" not in lean["next"].keys()
+    assert "rm_labels" not in lean.keys() and "rm_transition" not in lean.keys()
+    full_env = TransformedEnv(E.counting_env(), E.fused_stack(rm, conditions, write_labels=True, write_transition=True))
+    check_env_specs(full_env, break_when_any_done="both")
+    full = full_env.rollout(5)
+    assert full["next", "rm_labels"].dtype == torch.bool and full["next", "rm_transition"].dtype == torch.int64
+
+
+# ---------------------------------------------------------------- equal to the four-transform Compose
+def machine_and_table(seed: int, terminal_potential: str):
+    rng = random.Random(seed)
+    props = ["a", "b", "c", "d"][: rng.randint(1, 4)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # random machines may overlap; the earlier edge wins in both
+        rm = random_machine(rng, rng.randint(2, 6), props, rng.randint(2, 10))
+    potentials = torch.rand(len(rm.states), generator=torch.Generator().manual_seed(seed)) * 10 - 5
+    shaped = RewardTable.potential_shaping(rm, potentials, 0.9, keep_machine_rewards=True)
+    table = RewardTable(shaped.coefficients, torch.rand(rm.num_transitions) < 0.7, shaped.potentials, 0.9, terminal_potential)
+    return rm, props, table
+
+
+def rollout_both(rm, props, table, labels, scheduled, batch_size, *, scalar=True):
+    conditions = scripted_conditions(props)
+    compose = Compose(*E.rm_stack(rm, conditions, 4, table))
+    fused = RewardMachineStack(rm, conditions, table, write_labels=True, write_transition=True)
+    if not scalar:
+        fused._scalar = None  # force the tensor path
+    out = []
+    for stack in (compose, fused):
+        env = TransformedEnv(ScriptedLabelEnv(labels, scheduled, batch_size=batch_size, reward_ctrl=True), stack)
+        out.append(env.rollout(labels.shape[0], break_when_any_done=False))
+    return out
+
+
+@pytest.mark.parametrize("terminal_potential", ["zero", "keep"])
+@pytest.mark.parametrize("seed", range(6))
+def test_fused_single_env_equals_the_compose(seed, terminal_potential):
+    rm, props, table = machine_and_table(seed, terminal_potential)
+    gen = torch.Generator().manual_seed(seed)
+    labels = torch.rand(300, len(props), generator=gen) < 0.3
+    scheduled = torch.rand(300, generator=gen) < 0.04
+    expected, got = rollout_both(rm, props, table, labels, scheduled, [])
+    assert int(expected["next", "done"].sum()) > 5  # several episodes: resets happened
+    for key in [*ENTRIES, "rm_labels", "rm_transition"]:
+        torch.testing.assert_close(got["next", key], expected["next", key], msg=key)
+    torch.testing.assert_close(got["rm_state"], expected["rm_state"])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fused_batched_and_tensor_path_equal_the_compose_with_partial_resets(seed):
+    rm, props, table = machine_and_table(seed, "zero" if seed % 2 else "keep")
+    gen = torch.Generator().manual_seed(100 + seed)
+    labels = torch.rand(200, 8, len(props), generator=gen) < 0.3
+    scheduled = torch.rand(200, 8, generator=gen) < 0.04
+    expected, got = rollout_both(rm, props, table, labels, scheduled, [8])
+    for key in [*ENTRIES, "rm_labels", "rm_transition"]:
+        torch.testing.assert_close(got["next", key], expected["next", key], msg=key)
+    single = (labels[:, 0], scheduled[:, 0])
+    expected, got = rollout_both(rm, props, table, *single, [], scalar=False)
+    for key in ENTRIES:
+        torch.testing.assert_close(got["next", key], expected["next", key], msg=key)
+
+
+def test_a_table_for_another_machine_is_refused():
+    from torchrl_nrt.errors import RewardTableError
+
+    rm = E.count_rm()
+    other = RewardTable.from_machine(E.cheetah_rm())
+    with pytest.raises(RewardTableError, match=r"the reward table has \d+ transitions and 6 states, the machine 5 transitions and 3 states"):
+        RewardMachineStack(rm, E.count_conditions(), other)
