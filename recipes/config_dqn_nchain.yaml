@@ -29,6 +29,9 @@ collector:
   num_workers: 1             # >1: a MultiSyncCollector with one batched env per worker process (it runs, and ε
                              # reaches the workers with the weights), but the env is already vectorised in tensor
                              # ops, so workers only add process overhead here: keep 1 and raise env.num_envs instead
+  backend: local             # local: Collector / MultiSyncCollector | ray: TorchRL's RayCollector, num_workers remote
+                             # collectors with the transforms inside (pip install torchrl-nrt[ray])
+  ray_address: null          # ray: an existing cluster's address; null starts a local one of num_workers CPUs
 
 exploration:
   eps_init: 1.0              # ε-greedy: ε anneals linearly from eps_init to eps_end

@@ -27,6 +27,9 @@ collector:
   frames_per_batch: 2048     # frames per PPO iteration
   total_frames: 1000000      # training frames
   num_workers: 1             # >1: a MultiSyncCollector with one env per worker process
+  backend: local             # local: Collector / MultiSyncCollector | ray: TorchRL's RayCollector, num_workers remote
+                             # collectors with the transforms inside (pip install torchrl-nrt[ray])
+  ray_address: null          # ray: an existing cluster's address; null starts a local one of num_workers CPUs
 
 loss:
   gamma: 0.99                # agent discount

@@ -28,6 +28,9 @@ collector:
   total_frames: 1000000      # training frames
   init_random_frames: 10000  # uniformly random actions first (they fill the buffer); no updates before
   num_workers: 1             # >1: a MultiSyncCollector with one env per worker process
+  backend: local             # local: Collector / MultiSyncCollector | ray: TorchRL's RayCollector, num_workers remote
+                             # collectors with the transforms inside (pip install torchrl-nrt[ray])
+  ray_address: null          # ray: an existing cluster's address; null starts a local one of num_workers CPUs
 
 buffer:
   size: 1000000              # replay buffer capacity (frames)

@@ -117,10 +117,48 @@ def load_checkpoint(path: str | Path, modules: dict[str, Any], buffer: ReplayBuf
 
 
 def make_collector(cfg: Config, make_env: Any, env: Any, policy: Any, **kwargs: Any) -> Any:
-    """A ``Collector`` on ``env``, or a ``MultiSyncCollector`` of ``collector.num_workers`` envs from ``make_env``."""
+    """The collector of ``collector.backend``.
+
+    ``local``: a ``Collector`` on ``env``, or a ``MultiSyncCollector`` of ``collector.num_workers``
+    envs from ``make_env``. ``ray``: TorchRL's ``RayCollector`` with ``num_workers`` remote
+    collectors, each building its env (transforms included) from ``make_env``; batches are
+    ``[num_workers, frames_per_batch / num_workers]``.
+    """
+    if cfg.collector.backend == "ray":
+        return make_ray_collector(cfg, make_env, policy, **kwargs)
+    if cfg.collector.backend != "local":
+        raise SystemExit(f"collector.backend must be 'local' or 'ray', got {cfg.collector.backend!r}")
     if cfg.collector.num_workers > 1:
         return MultiSyncCollector([make_env] * cfg.collector.num_workers, policy, **kwargs)
     return Collector(env, policy, auto_register_policy_transforms=False, **kwargs)
+
+
+def make_ray_collector(cfg: Config, make_env: Any, policy: Any, **kwargs: Any) -> Any:
+    """A synchronous ``RayCollector`` on a local Ray cluster (or ``collector.ray_address``)."""
+    try:
+        from torchrl.collectors.distributed import RayCollector
+    except ImportError as err:  # pragma: no cover - depends on the install
+        raise SystemExit("collector.backend=ray needs Ray: pip install 'torchrl-nrt[ray]'") from err
+    workers = max(cfg.collector.num_workers, 1)
+    recipes = str(Path(__file__).resolve().parent)  # the workers unpickle the env factory from these modules
+    init: dict[str, Any] = {"runtime_env": {"env_vars": {"PYTHONPATH": recipes}}}
+    if cfg.collector.ray_address:
+        init["address"] = cfg.collector.ray_address
+    else:
+        init.update(num_cpus=workers, include_dashboard=False)
+    # The workers unpickle `policy` with the learner's initial weights; the first
+    # update_policy_weights_() (after the first batch, when every worker is up) opens the weight sync.
+    return RayCollector(
+        [make_env] * workers,
+        policy,
+        collector_class=Collector,
+        collector_kwargs={"auto_register_policy_transforms": False},
+        num_collectors=workers,
+        remote_configs={"num_cpus": 1},
+        ray_init_config=init,
+        sync=True,
+        **kwargs,
+    )
 
 
 def results_file(run_dir: Path, resumed: bool) -> Path:
