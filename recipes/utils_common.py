@@ -9,7 +9,8 @@ from typing import Any
 
 import torch
 import yaml
-from torchrl.collectors import Collector, MultiSyncCollector
+from tensordict import TensorDict
+from torchrl.collectors import Collector, MultiSyncCollector, RayWeightUpdater
 from torchrl.data import ReplayBuffer
 from torchrl.record.loggers import get_logger
 
@@ -146,9 +147,11 @@ def make_ray_collector(cfg: Config, make_env: Any, policy: Any, **kwargs: Any) -
         init["address"] = cfg.collector.ray_address
     else:
         init.update(num_cpus=workers, include_dashboard=False)
-    # The workers unpickle `policy` with the learner's initial weights; the first
-    # update_policy_weights_() (after the first batch, when every worker is up) opens the weight sync.
-    return RayCollector(
+    # Weights go through Ray's object store (TorchRL's RayWeightUpdater). RayCollector's default
+    # scheme opens a torch.distributed (Gloo) group instead, whose rendezvous timed out here on a
+    # loaded 2-core machine (the workers' second rank never joined within its 60 s).
+    updater = _LateRayWeightUpdater(TensorDict.from_module(policy), remote_collectors=[])
+    collector = RayCollector(
         [make_env] * workers,
         policy,
         collector_class=Collector,
@@ -157,8 +160,22 @@ def make_ray_collector(cfg: Config, make_env: Any, policy: Any, **kwargs: Any) -
         remote_configs={"num_cpus": 1},
         ray_init_config=init,
         sync=True,
+        weight_updater=updater,
         **kwargs,
     )
+    updater.remote_collectors = collector.remote_collectors
+    return collector
+
+
+class _LateRayWeightUpdater(RayWeightUpdater):
+    """TorchRL's ``RayWeightUpdater``, told its remote collectors once the ``RayCollector`` made them."""
+
+    def _skip_update(self, worker_id: int) -> bool:
+        return False  # every update reaches every worker
+
+    def _sync_weights_with_worker(self, worker_id: int, server_weights: Any) -> None:
+        # queued on the worker's actor before its next batch: Ray runs one caller's calls in order
+        self.remote_collectors[worker_id].update_policy_weights_.remote(policy_weights=server_weights)
 
 
 def results_file(run_dir: Path, resumed: bool) -> Path:
