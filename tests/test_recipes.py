@@ -92,3 +92,40 @@ def test_ppo_ant_with_a_generated_machine(tmp_path):
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert "match: homomorphic" in result.stdout
+
+
+@pytest.fixture(scope="module")
+def display():
+    from .miniworld_display import virtual_display
+
+    with virtual_display() as name:
+        yield name
+
+
+@pytest.mark.parametrize(("variant", "env"), [("ppo-nrt-rm-reward", "MiniworldSign"), ("naive-shaping", "MiniworldSignWithTrap")])
+def test_ppo_sign_smoke(tmp_path, display, variant, env):
+    pytest.importorskip("miniworld")
+    source = "SignWithTrap" if env.endswith("Trap") else "TextSign"
+    args = [f"variant={variant}", f"env.name={env}", f"nrt.source={source}", f"logger.dir={tmp_path}", *TINY]
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "ppo_sign.py"), *args, "loss.mini_batch_size=128"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    run = tmp_path / f"{env}-{variant}-s0"
+    rows = [json.loads(line) for line in (run / "results.jsonl").read_text().splitlines()]
+    assert [r["frames"] for r in rows] == [512, 1024] and rows[0]["variant"] == variant
+    assert (run / "checkpoint.pt").exists() and (run / "learning_curve.png").exists()
+
+
+def test_ppo_ant_paper_shaping_and_tag_smoke(tmp_path):
+    args = ["nrt.shaping=paper", "logger.tag=paper", "loss.reward_scale=0.01", f"logger.dir={tmp_path}", *TINY]
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "ppo_ant.py"), *args], capture_output=True, text=True, timeout=600
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "γ_R = 0.9" in result.stdout  # paper: the source's discount
+    rows = (tmp_path / "SparseAnt-ppo-nrt-reward-paper-s0" / "results.jsonl").read_text().splitlines()
+    assert json.loads(rows[0])["variant"] == "ppo-nrt-reward/paper"

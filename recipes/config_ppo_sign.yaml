@@ -1,0 +1,65 @@
+# PPO on MiniworldSign (3D, first-person pixels) with reward translated from the TextSign source (paper 5.1, Fig. 5/10/11).
+# Override any key on the command line as section.key=value, e.g.
+#   xvfb-run -a python recipes/ppo_sign.py variant=naive-shaping env.name=MiniworldSignWithTrap seed=1
+
+variant: ppo-nrt-reward      # ppo | ppo-rm | ppo-nrt-reward | ppo-nrt-rm-reward | naive-shaping (+10 per object, Fig. 11)
+seed: 0                      # torch and env seed
+
+env:
+  name: MiniworldSign        # MiniworldSign | MiniworldSignWithTrap (needs a display: run under xvfb-run -a)
+  max_steps: 500             # episode limit (truncation) and the max_steps of the task reward
+  obs_width: 80              # RGB observation size (Miniworld's default 80 x 60)
+  obs_height: 60
+  machine_dir: null          # a folder written by `nrt generate` to use instead of the shipped machine
+
+nrt:
+  source: TextSign           # the shipped source artifact (SignWithTrap for the trap pair), or a path to one
+  shaping: progress          # progress: offset, span = fraction x task reward, γ_R = 1, progress kept at the end
+                             # (the default, docs/shaping_study.md) | paper: Eq. 7 as printed (γ_R = the source's γ)
+  gamma: null                # shaping discount γ_R; null: 1 for progress, the source's γ for paper
+  fraction: 0.5              # progress: the potentials' span as a share of the task reward
+  scale: 1.0                 # factor on the translated potentials
+  approximate: false         # allow an approximate machine match when no exact one exists
+
+collector:
+  frames_per_batch: 2048     # frames per PPO iteration
+  total_frames: 500000       # training frames
+  num_workers: 1             # >1: a MultiSyncCollector with one env per worker process
+  backend: local             # local: Collector / MultiSyncCollector | ray: TorchRL's RayCollector, num_workers remote
+                             # collectors with the transforms inside (pip install torchrl-nrt[ray])
+  ray_address: null          # ray: an existing cluster's address; null starts a local one of num_workers CPUs
+
+loss:
+  gamma: 0.99                # agent discount
+  gae_lambda: 0.95
+  clip_epsilon: 0.2
+  critic_coeff: 0.25
+  entropy_coeff: 0.01        # discrete actions: a little entropy keeps exploring
+  loss_critic_type: l2
+  reward_scale: 1.0          # factor on the training reward (value-target scale; advantages are normalised)
+  ppo_epochs: 4
+  mini_batch_size: 256
+
+optim:
+  lr: 0.00025
+  anneal_lr: true            # linear decay to 0 over the run
+  max_grad_norm: 0.5
+
+model:
+  channels: [16, 32, 32]     # CNN (kernels 8/4/3, strides 4/2/1, ReLU) on the 3 x 60 x 80 image
+  hidden: 256                # the layer after the CNN (the one-hot RM state joins here for ppo-rm variants)
+
+eval:
+  interval: 20480            # frames between evaluations
+  episodes: 3                # deterministic evaluation episodes each time
+
+logger:
+  backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)
+  project: torchrl_nrt
+  tag: ""                    # appended to the variant in result rows ("ppo-nrt-reward/TAG"): names a study setting
+  exp_name: null             # null: <env>-<variant>-s<seed>
+  dir: outputs               # logs, checkpoints and results.jsonl go under <dir>/<exp_name>/
+
+checkpoint:
+  every: 40960               # frames between checkpoints (0: only at the end)
+  resume: null               # path of a checkpoint to resume from
