@@ -64,7 +64,8 @@ def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
     found = match(artifact.rm, target, approximate=cfg.nrt.approximate)
     gamma = artifact.gamma if cfg.nrt.gamma is None and cfg.nrt.shaping == "paper" else cfg.nrt.gamma
     table = translate(
-        artifact.potentials, found, target, gamma=gamma, scale=cfg.nrt.scale, shaping=cfg.nrt.shaping, fraction=cfg.nrt.fraction
+        artifact.potentials, found, target, gamma=gamma, scale=cfg.nrt.scale, shaping=cfg.nrt.shaping, fraction=cfg.nrt.fraction,
+        agent_gamma=cfg.loss.gamma,
     )
     facts = {"match": found.to_json(), "gamma_R": table.gamma, "potentials": table.potentials.tolist()}
     return table, facts

@@ -407,12 +407,13 @@ def test_progress_potentials_start_at_zero_keep_the_order_and_span_the_fraction(
     pots = machine_values(src, 0.9)
     found = match(src, tgt)
     paper = translate(pots, found, tgt, gamma=0.9, shaping="paper")
-    table = translate(pots, found, tgt, fraction=0.25)
+    table = translate(pots, found, tgt, fraction=0.25, agent_gamma=0.99)
     kinds = state_kinds(tgt)
     phi = dict(zip(tgt.states, table.potentials.tolist()))
     raw = dict(zip(tgt.states, paper.potentials.tolist()))
     inner = [s for s in tgt.states if kinds[s] in ("initial", "inner") and found.state_map.get(s) is not None]
-    assert phi[tgt.initial_state] == 0.0 and table.gamma == 1.0 and table.terminal_potential == "keep"
+    acyclic = nx.is_directed_acyclic_graph(transition_graph(tgt))
+    assert phi[tgt.initial_state] == 0.0 and table.gamma == (1.0 if acyclic else 0.99) and table.terminal_potential == "keep"
     for a in inner:  # the source's ordering of states is kept (an affine map with a positive factor)
         for b in inner:
             assert (phi[a] > phi[b]) == (raw[a] > raw[b])
@@ -466,3 +467,27 @@ def test_terminal_potential_is_checked_and_round_trips_through_json():
     assert RewardTable.from_json(old).terminal_potential == "zero"
     with pytest.raises(RewardTableError, match=r"terminal_potential must be one of \('zero', 'keep'\), got 'drop'"):
         RewardTable(table.coefficients, table.shaping, table.potentials, 1.0, "drop")
+
+
+def test_progress_shaping_on_a_machine_with_cycles_uses_the_agents_gamma_so_round_trips_do_not_pay():
+    src, tgt = load_rm("NChain-5"), load_rm("NChain-9")
+    pots, found = machine_values(src, 0.9), match(src, tgt)
+    with pytest.raises(RewardTableError, match=r"the target machine has cycles between distinct states.*pass agent_gamma"):
+        translate(pots, found, tgt)
+    gamma = 0.99
+    table = translate(pots, found, tgt, agent_gamma=gamma)
+    assert table.gamma == gamma
+    rise = translate(pots, found, tgt, gamma=1.0)  # what γ_R = 1 would pay
+    phi = table.potentials
+    checked = 0
+    for a, b in nx.DiGraph(transition_graph(tgt)).edges:  # u -> v -> u, one step each, from φ(u) >= 0
+        if (b, a) not in transition_graph(tgt).edges or phi[tgt.state_index(a)] < 0:
+            continue
+        ia, ib = tgt.state_index(a), tgt.state_index(b)
+        def trip(t):
+            return float(t.gamma * t.potentials[ib] - t.potentials[ia]) + gamma * float(t.gamma * t.potentials[ia] - t.potentials[ib])
+        assert trip(table) <= 1e-6
+        checked += 1
+        if phi[ib] > phi[ia]:
+            assert trip(rise) > 0  # the exploit γ_R = 1 would open
+    assert checked >= 2

@@ -89,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     trans.add_argument("--gamma", type=float, default=None, help="shaping discount (default: 1 for progress, the source's for paper)")
     trans.add_argument("--scale", type=float, default=1.0, help="factor on the translated potentials")
     trans.add_argument("--fraction", type=float, default=0.5, help="progress: the potentials' span as a share of the task reward")
+    trans.add_argument("--agent-gamma", type=float, default=None, help="progress: the learner's discount (γ_R on machines with cycles)")
     trans.add_argument("--approximate", action="store_true", help="fall back to an approximate map")
     _generate_args(sub.add_parser("generate", help="generate a machine and its labeler with a language model"))
     return parser
@@ -193,7 +194,8 @@ def _translate(args: argparse.Namespace) -> int:
     found = match(artifact.rm, target, approximate=args.approximate)
     gamma = artifact.gamma if args.gamma is None and args.shaping == "paper" else args.gamma
     table = translate(
-        artifact.potentials, found, target, gamma=gamma, scale=args.scale, shaping=args.shaping, fraction=args.fraction
+        artifact.potentials, found, target, gamma=gamma, scale=args.scale, shaping=args.shaping, fraction=args.fraction,
+        agent_gamma=args.agent_gamma,
     )
     out = Path(args.output)
     out.write_text(json.dumps({**table.to_json(target), "match": found.to_json()}, indent=2) + "\n", encoding="utf-8")

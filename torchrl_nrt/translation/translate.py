@@ -19,8 +19,13 @@ progress milestones (docs/shaping_study.md gives the measurements behind each ch
   terminals 0, which would take all progress back at the goal); failing terminals the smallest;
 * scale: the potentials span ``fraction ·`` the target machine's largest constant edge reward
   (the task reward, e.g. 1000 at the goal), times ``scale``;
-* γ_R = 1 and ``terminal_potential="keep"``: passing a checkpoint pays ``φ(u') − φ(u)`` once, and
-  an episode ends (goal, failure, truncation) without taking the progress back.
+* ``terminal_potential="keep"``: an episode ends (goal, failure, truncation) without taking the
+  progress back;
+* γ_R = 1 when the target machine has no cycle between distinct states (the sparse MuJoCo
+  chains): passing a checkpoint pays ``φ(u') − φ(u)`` once. A machine with cycles (NChain, where
+  the agent can step back) would let an agent with discount γ < 1 earn by going back and forth
+  (``Δ − γ^k Δ > 0`` per round trip), so there γ_R defaults to the agent's γ (``agent_gamma``),
+  under which no round trip from a state of non-negative potential pays.
 
 Examples:
     >>> from torchrl_nrt.envs import load_rm
@@ -30,7 +35,7 @@ Examples:
     >>> paper = translate(machine_values(src, 0.9), match(src, tgt), tgt, gamma=0.9, shaping="paper")
     >>> [round(v, 1) for v in paper.potentials.tolist()]
     [590.5, 656.1, 729.0, 810.0, 900.0, 0.0]
-    >>> progress = translate(machine_values(src, 0.9), match(src, tgt), tgt)
+    >>> progress = translate(machine_values(src, 0.9), match(src, tgt), tgt)  # an acyclic chain: γ_R = 1
     >>> [round(v, 1) for v in progress.potentials.tolist()], progress.gamma, progress.terminal_potential
     ([0.0, 106.0, 223.8, 354.6, 500.0, 500.0], 1.0, 'keep')
 """
@@ -41,12 +46,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+import networkx as nx
 import torch
 
 from torchrl_nrt.errors import RewardTableError
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.translation.matching import RMMatch, state_kinds
+from torchrl_nrt.translation.matching import RMMatch, state_kinds, transition_graph
 from torchrl_nrt.translation.potentials import Potentials
 
 __all__ = ["SHAPINGS", "translate"]
@@ -63,6 +69,7 @@ def translate(
     scale: float = 1.0,
     shaping: str = "progress",
     fraction: float = 0.5,
+    agent_gamma: float | None = None,
 ) -> RewardTable:
     """The target's reward table from source potentials through ``matched`` (Eq. 7, Eq. 9).
 
@@ -70,17 +77,20 @@ def translate(
         source: source potentials (:class:`Potentials`, or source state id → potential).
         matched: a match from :func:`~torchrl_nrt.translation.match` (target → source states).
         target: the target machine.
-        gamma: the shaping discount γ_R; ``None``: 1.0 for ``"progress"``; required for ``"paper"``
-            (pass the source's γ to follow the paper).
+        gamma: the shaping discount γ_R; ``None``: for ``"progress"`` 1.0 on a target machine without
+            cycles and ``agent_gamma`` on one with cycles; required for ``"paper"`` (pass the
+            source's γ to follow the paper).
         scale: a factor on the translated potentials.
         shaping: ``"progress"`` (default) or ``"paper"`` (see the module docstring).
         fraction: ``"progress"`` only: the potentials' span as a share of the target machine's
             largest constant edge reward (ignored when the machine pays no positive constant).
+        agent_gamma: the learning agent's discount, the ``"progress"`` γ_R on machines with cycles.
 
     Raises:
         RewardTableError: the map names an unknown state, a mapped source state has no potential
             (never visited by the source agent), ``scale`` or ``fraction`` is not finite, ``shaping``
-            is unknown, or ``"paper"`` is asked for without ``gamma``.
+            is unknown, ``"paper"`` is asked for without ``gamma``, or ``"progress"`` on a machine with
+            cycles gets neither ``gamma`` nor ``agent_gamma``.
     """
     phi = source.as_dict() if isinstance(source, Potentials) else dict(source)
     if shaping not in SHAPINGS:
@@ -106,7 +116,21 @@ def translate(
         return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), float(gamma), "zero")  # type: ignore[arg-type]
     values = _progress_potentials(raw, target, fraction)
     values = {s: scale * v for s, v in values.items()}
-    return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), 1.0 if gamma is None else gamma, "keep")
+    if gamma is None:
+        gamma = _progress_gamma(target, agent_gamma)
+    return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, "keep")
+
+
+def _progress_gamma(target: RewardMachine, agent_gamma: float | None) -> float:
+    """1.0 on a machine without cycles between distinct states, else the agent's γ."""
+    if nx.is_directed_acyclic_graph(transition_graph(target)):
+        return 1.0
+    if agent_gamma is None:
+        raise RewardTableError(
+            "the target machine has cycles between distinct states, where progress shaping with γ_R = 1 "
+            "pays for going back and forth: pass agent_gamma (the learner's discount) or gamma"
+        )
+    return float(agent_gamma)
 
 
 def _mapped_potentials(phi: Mapping[int, float], matched: RMMatch, target: RewardMachine) -> dict[int, float]:
