@@ -7,6 +7,7 @@ JSON list, and writes the list sorted, then draws ``docs/results/curves.png``.
 Run::
 
     python recipes/collect_results.py outputs/*/results.jsonl
+    python recipes/collect_results.py --as ppo-nrt-reward outputs/study/<run>/results.jsonl  # relabel the rows
 """
 
 from __future__ import annotations
@@ -26,8 +27,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("files", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, default=DOCS / "results.json")
+    parser.add_argument("--as", dest="variant", default=None, help="the variant name to give these files' rows")
     args = parser.parse_args()
     new = read_rows(args.files)
+    if args.variant is not None:
+        new = [{**r, "variant": args.variant} for r in new]
     runs = {(r["task"], r["variant"], r["seed"]) for r in new}
     old = read_rows([args.out]) if args.out.exists() else []
     rows = [r for r in old if (r["task"], r["variant"], r["seed"]) not in runs] + new

@@ -413,10 +413,13 @@ def test_progress_potentials_start_at_zero_keep_the_order_and_span_the_fraction(
     raw = dict(zip(tgt.states, paper.potentials.tolist()))
     inner = [s for s in tgt.states if kinds[s] in ("initial", "inner") and found.state_map.get(s) is not None]
     acyclic = nx.is_directed_acyclic_graph(transition_graph(tgt))
-    assert phi[tgt.initial_state] == 0.0 and table.gamma == (1.0 if acyclic else 0.99) and table.terminal_potential == "keep"
+    assert table.gamma == (1.0 if acyclic else 0.99) and table.terminal_potential == "keep"
     for a in inner:  # the source's ordering of states is kept (an affine map with a positive factor)
         for b in inner:
             assert (phi[a] > phi[b]) == (raw[a] > raw[b])
+    assert min(phi[s] for s in inner) == 0.0  # non-negative, the lowest inner state at 0
+    if acyclic:  # the chains start at their lowest state
+        assert phi[tgt.initial_state] == 0.0
     task = max(e.reward.coefficients[0] for e in tgt.edges)
     assert max(phi[s] for s in inner) - min(phi[s] for s in inner) == pytest.approx(0.25 * task, rel=1e-5)
     for s, kind in kinds.items():
@@ -481,12 +484,12 @@ def test_progress_shaping_on_a_machine_with_cycles_uses_the_agents_gamma_so_roun
     phi = table.potentials
     checked = 0
     for a, b in nx.DiGraph(transition_graph(tgt)).edges:  # u -> v -> u, one step each, from φ(u) >= 0
-        if (b, a) not in transition_graph(tgt).edges or phi[tgt.state_index(a)] < 0:
+        if (b, a) not in transition_graph(tgt).edges:
             continue
         ia, ib = tgt.state_index(a), tgt.state_index(b)
         def trip(t):
             return float(t.gamma * t.potentials[ib] - t.potentials[ia]) + gamma * float(t.gamma * t.potentials[ia] - t.potentials[ib])
-        assert trip(table) <= 1e-6
+        assert trip(table) <= 1e-6 and phi[ia] >= 0
         checked += 1
         if phi[ib] > phi[ia]:
             assert trip(rise) > 0  # the exploit γ_R = 1 would open

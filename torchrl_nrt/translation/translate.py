@@ -14,7 +14,9 @@ with every checkpoint passed.
 ``shaping="progress"`` (the default) keeps the source's *ordering* of states and turns it into
 progress milestones (docs/shaping_study.md gives the measurements behind each choice):
 
-* offset: ``φ ← φ − φ(u0)``, so the start has potential 0 and there is no per-step drift;
+* offset: ``φ ← φ − min φ`` over the inner states (``φ(u0)`` on a chain that starts at its lowest
+  state), so potentials are non-negative and the start of a chain has potential 0: no per-step
+  drift before the first checkpoint, and no state whose stay pays ``(1 − γ_R)·|φ|``;
 * accepting terminals take the largest potential of the mapped non-terminal states (Eq. 5 gives
   terminals 0, which would take all progress back at the goal); failing terminals the smallest;
 * scale: the potentials span ``fraction ·`` the target machine's largest constant edge reward
@@ -25,7 +27,7 @@ progress milestones (docs/shaping_study.md gives the measurements behind each ch
   chains): passing a checkpoint pays ``φ(u') − φ(u)`` once. A machine with cycles (NChain, where
   the agent can step back) would let an agent with discount γ < 1 earn by going back and forth
   (``Δ − γ^k Δ > 0`` per round trip), so there γ_R defaults to the agent's γ (``agent_gamma``),
-  under which no round trip from a state of non-negative potential pays.
+  under which no round trip pays (all potentials are non-negative).
 
 Examples:
     >>> from torchrl_nrt.envs import load_rm
@@ -151,12 +153,12 @@ def _mapped_potentials(phi: Mapping[int, float], matched: RMMatch, target: Rewar
 
 
 def _progress_potentials(raw: Mapping[int, float], target: RewardMachine, fraction: float) -> dict[int, float]:
-    """Offset to φ(u0) = 0, terminals set from the inner states, span fitted to the task reward."""
+    """Offset to min φ = 0, terminals set from the inner states, span fitted to the task reward."""
     kinds = state_kinds(target)
     inner = {s: v for s, v in raw.items() if kinds[s] in ("initial", "inner")}
     if not inner:
         return {s: 0.0 for s in raw}
-    base = inner.get(target.initial_state, min(inner.values()))
+    base = min(inner.values())  # φ(u0) on the monotone chains; on NChain the far-wrong end
     shifted = {s: v - base for s, v in inner.items()}
     top, bottom = max(shifted.values()), min(shifted.values())
     for s in raw:
