@@ -16,9 +16,9 @@ env:
 
 nrt:
   source: NChain-F           # the shipped source artifact (torchrl_nrt.envs.load_source), or a path to one
-  shaping: progress          # progress: offset, span = fraction x task reward, γ_R = 1, progress kept at the end
-                             # (the default, docs/shaping_study.md) | paper: Eq. 7 as printed (γ_R = the source's γ)
-  gamma: null                # shaping discount γ_R; null: 1 for progress, the source's γ for paper
+  shaping: auto              # auto: progress on machines without cycles, paper on machines with cycles (docs/shaping_study.md)
+                             # progress: offset, span = fraction x task reward, γ_R = 1, progress kept | paper: Eq. 7 as printed
+  gamma: null                # shaping discount γ_R; null: 1 for progress (the agent's γ on cyclic machines), the source's γ for paper
   fraction: 0.5              # progress: the potentials' span as a share of the task reward
   scale: 1.0                 # factor on the translated potentials
   approximate: false         # allow an approximate machine match when no exact one exists

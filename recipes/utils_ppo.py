@@ -62,10 +62,17 @@ def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
     artifact = SourceArtifact.load(source) if str(source).endswith(".json") else load_source(source)
     target = target_machine(cfg)[0]
     found = match(artifact.rm, target, approximate=cfg.nrt.approximate)
-    gamma = artifact.gamma if cfg.nrt.gamma is None and cfg.nrt.shaping == "paper" else cfg.nrt.gamma
+    nrt = cfg.nrt
     table = translate(
-        artifact.potentials, found, target, gamma=gamma, scale=cfg.nrt.scale, shaping=cfg.nrt.shaping, fraction=cfg.nrt.fraction,
+        artifact.potentials,
+        found,
+        target,
+        gamma=nrt.gamma,
+        scale=nrt.scale,
+        shaping=nrt.shaping,
+        fraction=nrt.fraction,
         agent_gamma=cfg.loss.gamma,
+        source_gamma=artifact.gamma,
     )
     facts = {"match": found.to_json(), "gamma_R": table.gamma, "potentials": table.potentials.tolist()}
     return table, facts

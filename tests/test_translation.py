@@ -407,7 +407,7 @@ def test_progress_potentials_start_at_zero_keep_the_order_and_span_the_fraction(
     pots = machine_values(src, 0.9)
     found = match(src, tgt)
     paper = translate(pots, found, tgt, gamma=0.9, shaping="paper")
-    table = translate(pots, found, tgt, fraction=0.25, agent_gamma=0.99)
+    table = translate(pots, found, tgt, fraction=0.25, agent_gamma=0.99, shaping="progress")
     kinds = state_kinds(tgt)
     phi = dict(zip(tgt.states, table.potentials.tolist()))
     raw = dict(zip(tgt.states, paper.potentials.tolist()))
@@ -453,10 +453,10 @@ def test_progress_shaping_sums_to_the_progress_made_even_on_termination():
 def test_translate_rejects_bad_options():
     src, tgt = load_rm("NChain-F"), load_rm("SparseAnt")
     pots, found = machine_values(src, 0.9), match(src, tgt)
-    with pytest.raises(RewardTableError, match=r"shaping must be one of \('progress', 'paper'\), got 'potential'"):
+    with pytest.raises(RewardTableError, match=r"shaping must be one of \('auto', 'progress', 'paper'\), got 'potential'"):
         translate(pots, found, tgt, shaping="potential")
     with pytest.raises(RewardTableError, match=r"shaping='paper' needs gamma"):
-        translate(pots, found, tgt, shaping="paper")
+        translate(pots.as_dict(), found, tgt, shaping="paper")  # a plain mapping carries no γ
     with pytest.raises(RewardTableError, match=r"fraction must be a positive number, got -1.0"):
         translate(pots, found, tgt, fraction=-1.0)
 
@@ -476,11 +476,11 @@ def test_progress_shaping_on_a_machine_with_cycles_uses_the_agents_gamma_so_roun
     src, tgt = load_rm("NChain-5"), load_rm("NChain-9")
     pots, found = machine_values(src, 0.9), match(src, tgt)
     with pytest.raises(RewardTableError, match=r"the target machine has cycles between distinct states.*pass agent_gamma"):
-        translate(pots, found, tgt)
+        translate(pots, found, tgt, shaping="progress")
     gamma = 0.99
-    table = translate(pots, found, tgt, agent_gamma=gamma)
+    table = translate(pots, found, tgt, agent_gamma=gamma, shaping="progress")
     assert table.gamma == gamma
-    rise = translate(pots, found, tgt, gamma=1.0)  # what γ_R = 1 would pay
+    rise = translate(pots, found, tgt, gamma=1.0, shaping="progress")  # what γ_R = 1 would pay
     phi = table.potentials
     checked = 0
     for a, b in nx.DiGraph(transition_graph(tgt)).edges:  # u -> v -> u, one step each, from φ(u) >= 0
@@ -494,3 +494,13 @@ def test_progress_shaping_on_a_machine_with_cycles_uses_the_agents_gamma_so_roun
         if phi[ib] > phi[ia]:
             assert trip(rise) > 0  # the exploit γ_R = 1 would open
     assert checked >= 2
+
+
+def test_auto_shaping_is_progress_on_acyclic_machines_and_the_papers_on_cyclic_ones():
+    chain = translate(machine_values(load_rm("NChain-F"), 0.9), match(load_rm("NChain-F"), load_rm("SparseHopper")), load_rm("SparseHopper"))
+    assert chain.gamma == 1.0 and chain.terminal_potential == "keep"
+    src, tgt = load_rm("NChain-5"), load_rm("NChain-9")
+    pots = machine_values(src, 0.9)
+    auto = translate(pots, match(src, tgt), tgt)
+    paper = translate(pots, match(src, tgt), tgt, gamma=0.9, shaping="paper")
+    assert auto.gamma == 0.9 and auto.terminal_potential == "zero" and torch.equal(auto.potentials, paper.potentials)

@@ -5,7 +5,7 @@ Usage::
     nrt check FILE [--strict] [--json] [--propositions a,b,c] [--exclusive a,c ...]
     nrt draw FILE -o OUT.png [--match TARGET [--approximate]]
     nrt match SOURCE TARGET [--json] [--approximate]
-    nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--shaping progress|paper] [--gamma G] [--scale S] [--fraction F] [--approximate]
+    nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--shaping auto|progress|paper] [--gamma G] [--scale S] [--fraction F] [--approximate]
     nrt generate --env-description FILE --base-url URL --model NAME -o OUT_DIR [--key NAME[:SIZE][=TEXT] ...]
                  [--env ENV] [--name NAME] [--max-attempts N] [--dry-run] [--api-key-env VAR] [--timeout S]
 
@@ -84,7 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     trans.add_argument("--target", required=True, help="the target machine (.rm)")
     trans.add_argument("-o", "--output", required=True, help="the table (JSON)")
     trans.add_argument(
-        "--shaping", choices=("progress", "paper"), default="progress", help="progress milestones (default) or Eq. 7 as printed"
+        "--shaping", choices=("auto", "progress", "paper"), default="auto",
+        help="auto (default: progress on machines without cycles, else paper), progress milestones, or Eq. 7 as printed"
     )
     trans.add_argument("--gamma", type=float, default=None, help="shaping discount (default: 1 for progress, the source's for paper)")
     trans.add_argument("--scale", type=float, default=1.0, help="factor on the translated potentials")
@@ -192,10 +193,9 @@ def _translate(args: argparse.Namespace) -> int:
     artifact = SourceArtifact.load(args.source)
     target = _read(args.target)
     found = match(artifact.rm, target, approximate=args.approximate)
-    gamma = artifact.gamma if args.gamma is None and args.shaping == "paper" else args.gamma
+    options = {"gamma": args.gamma, "scale": args.scale, "shaping": args.shaping, "fraction": args.fraction}
     table = translate(
-        artifact.potentials, found, target, gamma=gamma, scale=args.scale, shaping=args.shaping, fraction=args.fraction,
-        agent_gamma=args.agent_gamma,
+        artifact.potentials, found, target, agent_gamma=args.agent_gamma, source_gamma=artifact.gamma, **options
     )
     out = Path(args.output)
     out.write_text(json.dumps({**table.to_json(target), "match": found.to_json()}, indent=2) + "\n", encoding="utf-8")

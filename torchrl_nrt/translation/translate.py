@@ -11,8 +11,8 @@ with γ_R the source's discount. It is policy-invariant when γ_R equals the age
 sparse MuJoCo it does not learn (docs/shaping_study.md): the per-step term ``(γ_R − 1)·φ`` grows
 with every checkpoint passed.
 
-``shaping="progress"`` (the default) keeps the source's *ordering* of states and turns it into
-progress milestones (docs/shaping_study.md gives the measurements behind each choice):
+``shaping="progress"`` keeps the source's *ordering* of states and turns it into progress
+milestones (docs/shaping_study.md gives the measurements behind each choice):
 
 * offset: ``φ ← φ − min φ`` over the inner states (``φ(u0)`` on a chain that starts at its lowest
   state), so potentials are non-negative and the start of a chain has potential 0: no per-step
@@ -28,6 +28,11 @@ progress milestones (docs/shaping_study.md gives the measurements behind each ch
   the agent can step back) would let an agent with discount γ < 1 earn by going back and forth
   (``Δ − γ^k Δ > 0`` per round trip), so there γ_R defaults to the agent's γ (``agent_gamma``),
   under which no round trip pays (all potentials are non-negative).
+
+``shaping="auto"`` (the default) is ``"progress"`` on a target machine without cycles between
+distinct states and ``"paper"`` (γ_R = the source's γ unless ``gamma`` is given) on one with
+cycles: on NChain-9 (cyclic) progress shaping let DQN succeed sooner but then collapse for good,
+while the paper's reading learned more slowly and held (docs/shaping_study.md, section 4).
 
 Examples:
     >>> from torchrl_nrt.envs import load_rm
@@ -59,7 +64,7 @@ from torchrl_nrt.translation.potentials import Potentials
 
 __all__ = ["SHAPINGS", "translate"]
 
-SHAPINGS = ("progress", "paper")
+SHAPINGS = ("auto", "progress", "paper")
 
 
 def translate(
@@ -69,9 +74,10 @@ def translate(
     *,
     gamma: float | None = None,
     scale: float = 1.0,
-    shaping: str = "progress",
+    shaping: str = "auto",
     fraction: float = 0.5,
     agent_gamma: float | None = None,
+    source_gamma: float | None = None,
 ) -> RewardTable:
     """The target's reward table from source potentials through ``matched`` (Eq. 7, Eq. 9).
 
@@ -80,13 +86,15 @@ def translate(
         matched: a match from :func:`~torchrl_nrt.translation.match` (target → source states).
         target: the target machine.
         gamma: the shaping discount γ_R; ``None``: for ``"progress"`` 1.0 on a target machine without
-            cycles and ``agent_gamma`` on one with cycles; required for ``"paper"`` (pass the
-            source's γ to follow the paper).
+            cycles and ``agent_gamma`` on one with cycles; for ``"paper"`` the source's γ
+            (``source_gamma``, or ``source.gamma``; required when neither is known).
         scale: a factor on the translated potentials.
-        shaping: ``"progress"`` (default) or ``"paper"`` (see the module docstring).
+        shaping: ``"auto"`` (default), ``"progress"`` or ``"paper"`` (see the module docstring).
         fraction: ``"progress"`` only: the potentials' span as a share of the target machine's
             largest constant edge reward (ignored when the machine pays no positive constant).
         agent_gamma: the learning agent's discount, the ``"progress"`` γ_R on machines with cycles.
+        source_gamma: the source's discount, the ``"paper"`` γ_R when ``gamma`` is ``None`` (read
+            from ``source`` when it is a :class:`Potentials`).
 
     Raises:
         RewardTableError: the map names an unknown state, a mapped source state has no potential
@@ -101,8 +109,12 @@ def translate(
         raise RewardTableError(f"scale must be finite, got {scale!r}")
     if not (math.isfinite(fraction) and fraction > 0):
         raise RewardTableError(f"fraction must be a positive number, got {fraction!r}")
+    if shaping == "auto":
+        shaping = "progress" if nx.is_directed_acyclic_graph(transition_graph(target)) else "paper"
     if shaping == "paper" and gamma is None:
-        raise RewardTableError("shaping='paper' needs gamma (the source's discount, to follow the paper)")
+        gamma = source_gamma if source_gamma is not None else getattr(source, "gamma", None)
+        if gamma is None:
+            raise RewardTableError("shaping='paper' needs gamma (the source's discount, to follow the paper)")
     unknown = sorted(set(matched.state_map) - set(target.states))
     if unknown:
         raise RewardTableError(f"the match names target states {unknown!r} that the target machine lacks")
