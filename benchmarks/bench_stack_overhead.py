@@ -12,7 +12,9 @@ Three arms, measured side by side in one run:
   four-transform stack in TorchRL's ``Compose`` (context for the ratio);
 * **(e) fused stack**: the same four stages as one :class:`~torchrl_nrt.transforms.RewardMachineStack`
   (one fused step; the labels and transition id kept local, so two entries fewer);
-* **(f) fused, all entries**: (e) writing the labels and transition id too (the fused step alone).
+* **(f) fused, all entries**: (e) writing the labels and transition id too (the fused step alone);
+* **(g) one no-op, (e)'s entries**: one transform writing constant entries of the shapes (e) writes
+  (the RM state, declared as a state entry, the one-hot and a reward entry): the floor of (e).
 
 Each timed run is ``env.rollout(--steps, policy, break_when_any_done=False)`` with a
 ``RandomPolicy`` over the same action spec (the same sampling cost in each arm) after seeding torch
@@ -59,7 +61,7 @@ from torchrl_nrt.transforms import (
 )
 
 THRESHOLDS = {"c": 2.0, "e": 4.0, "f": 6.0, "g": 8.0, "a": 10.0}
-ARMS = ("bare", "StepCounter", "RM stack", "4 no-ops", "fused stack", "fused, all entries")
+ARMS = ("bare", "StepCounter", "RM stack", "4 no-ops", "fused stack", "fused, all entries", "no-op, (e)'s entries")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -123,6 +125,42 @@ class NoOp(Transform):
         return observation_spec
 
 
+class NoOpEntries(Transform):
+    """Writes (e)'s entries as constants: an int64 state (also a state-spec entry), a one-hot, a reward."""
+
+    def __init__(self, num_states: int) -> None:
+        super().__init__(in_keys=[], out_keys=["rm_state", "rm_state_onehot", "shaped_reward"])
+        self.state = torch.zeros((), dtype=torch.int64)
+        self.onehot = torch.zeros(num_states)
+        self.reward = torch.zeros(1)
+
+    def _write(self, td: TensorDictBase) -> TensorDictBase:
+        return td.set("rm_state", self.state.clone()).set("rm_state_onehot", self.onehot.clone())
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return self._write(next_tensordict).set("shaped_reward", next_tensordict["reward"] + 0.0)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._write(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        observation_spec["rm_state"] = Unbounded(observation_spec.shape, dtype=torch.int64, device=observation_spec.device)
+        observation_spec["rm_state_onehot"] = Unbounded((*observation_spec.shape, self.onehot.numel()), device=observation_spec.device)
+        return observation_spec
+
+    def transform_reward_spec(self, reward_spec: Composite) -> Composite:
+        reward_spec["shaped_reward"] = reward_spec["reward"].clone()
+        return reward_spec
+
+    def transform_input_spec(self, input_spec: Composite) -> Composite:
+        state = input_spec.get("full_state_spec", None)
+        if state is None:
+            state = Composite(shape=input_spec.shape, device=input_spec.device)
+        state["rm_state"] = Unbounded(input_spec.shape, dtype=torch.int64, device=input_spec.device)
+        input_spec["full_state_spec"] = state
+        return input_spec
+
+
 def build_arms(name: str, rm: RewardMachine) -> dict[str, EnvBase]:
     """The arms, each on its own env instance."""
     return {
@@ -132,6 +170,7 @@ def build_arms(name: str, rm: RewardMachine) -> dict[str, EnvBase]:
         "4 no-ops": TransformedEnv(base_env(name), Compose(*(NoOp(f"noop_{i}") for i in range(4)))),
         "fused stack": TransformedEnv(base_env(name), fused_stack(rm, all_entries=False)),
         "fused, all entries": TransformedEnv(base_env(name), fused_stack(rm, all_entries=True)),
+        "no-op, (e)'s entries": TransformedEnv(base_env(name), NoOpEntries(len(rm.states))),
     }
 
 
@@ -195,6 +234,7 @@ def markdown_table(res: dict[str, object]) -> str:
         "4 no-ops": "(d) + four no-op transforms, one key each",
         "fused stack": "(e) + RewardMachineStack (the four stages fused; labels, transition kept local)",
         "fused, all entries": "(f) + RewardMachineStack writing every entry of (c)",
+        "no-op, (e)'s entries": "(g) + one no-op transform writing (e)'s entries (the floor of (e))",
     }
     rows = [
         "| arm | µs/step | overhead vs bare (µs/step) | overhead / StepCounter's |",
