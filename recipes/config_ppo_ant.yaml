@@ -9,7 +9,8 @@ env:
   name: SparseAnt            # SparseAnt | SparseHalfCheetah | SparseHopper | SparseCheetahDMC
   max_steps: 1000            # episode limit (truncation)
   control_penalty: true      # add the control cost to the sparse reward every step
-  checkpoints: null          # null: the env's defaults (see torchrl_nrt/envs/mujoco.py); else four x positions
+  checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7); else four
+                             # x positions, e.g. [2,4,6,8] for the paper's A.3 spacing
   goal: null                 # null: the env's default goal x
   machine_dir: null          # a folder written by `nrt generate` (machine.rm + labeler.json) to use instead
                              # of the shipped machine; null: the shipped one

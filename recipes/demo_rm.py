@@ -1,7 +1,7 @@
 """Demo: the reward-machine transforms composed on a real MuJoCo env, printing RM states and rewards.
 
-Sparse HalfCheetah-v5 with the paper's appendix A.3 machine (checkpoints at x = 2, 4, 6, 8, goal at
-x = 10). The policy is an open-loop gait (a sine per joint, alternating phases), not a learner: it
+Sparse HalfCheetah-v5 with the paper's appendix A.3 machine (the env's default checkpoints at x = 1,
+3, 5, 7, goal at x = 10; the paper's are 2, 4, 6, 8). The policy is an open-loop gait (a sine per joint, alternating phases), not a learner: it
 runs forward, so the machine walks through its states. Each step the stack
 
 1. labels s' from ``x_position`` (read from the env's info dict),

@@ -105,7 +105,7 @@ def labels_on_grid(rm, conditions, xs: torch.Tensor) -> torch.Tensor:
 
 @pytest.fixture(scope="module")
 def shipped_cheetah():
-    env = make_env("SparseHalfCheetah")
+    env = make_env("SparseHalfCheetah", checkpoints=(2.0, 4.0, 6.0, 8.0))  # the paper's A.3 positions, as in the task text
     yield env
     env.close()
 

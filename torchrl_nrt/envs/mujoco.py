@@ -8,11 +8,15 @@ penalty every step, and reads ``x_position`` (and ``reward_ctrl``) into the tens
 labels are the A.3 machine's checkpoints: proposition ``c, e, f, g`` when ``x_position`` exceeds
 the 1st..4th checkpoint, ``a`` when it exceeds the goal.
 
-Per-robot defaults: HalfCheetah uses the paper's A.3 positions (2, 4, 6, 8; goal 10). A uniformly
-random policy's best x over 10 episodes of 1000 steps was measured at 4.48 m for HalfCheetah, 1.51 m
-for Ant and 0.17 m for Hopper (``shared`` notes, measured-facts), so the paper's 2 m spacing gives
-Ant and Hopper no label at all while exploring; their defaults halve (Ant: 1, 2, 3, 4; goal 5) and
-quarter (Hopper: 0.5, 1, 1.5, 2; goal 2.5) the spacing. Every position is an option.
+Per-robot defaults. A uniformly random policy's best x over 10 episodes of 1000 steps was measured
+at 0.83 m on average (4.48 m at most) for HalfCheetah, 1.51 m at most for Ant and 0.17 m for Hopper
+(the project's measured facts). HalfCheetah keeps the paper's goal (10) with checkpoints 1, 3, 5, 7:
+with the paper's A.3 positions (2, 4, 6, 8; ``checkpoints=(2, 4, 6, 8)``) one PPO seed in three
+never crossed the first checkpoint and learned to stand still, with 1, 3, 5, 7 all three reached
+≥ 0.8 deterministic success within 260k frames (``docs/shaping_study.md``). The paper's 2 m spacing
+gives Ant and Hopper no label at all while exploring; their defaults halve (Ant: 1, 2, 3, 4; goal
+5) and quarter (Hopper: 0.5, 1, 1.5, 2; goal 2.5) it (not validated by training runs). The DMC
+cheetah keeps A.3's positions (not measured). Every position is an option.
 
 Examples:
     >>> from torchrl_nrt.envs import make_env
@@ -46,7 +50,7 @@ CHECKPOINT_PROPOSITIONS = ("c", "e", "f", "g", "a")
 
 #: name -> (simulator id, default checkpoints, default goal)
 DEFAULTS: dict[str, tuple[str, tuple[float, ...], float]] = {
-    "SparseHalfCheetah": ("HalfCheetah-v5", (2.0, 4.0, 6.0, 8.0), 10.0),
+    "SparseHalfCheetah": ("HalfCheetah-v5", (1.0, 3.0, 5.0, 7.0), 10.0),  # A.3: (2, 4, 6, 8); see above
     "SparseHopper": ("Hopper-v5", (0.5, 1.0, 1.5, 2.0), 2.5),
     "SparseAnt": ("Ant-v5", (1.0, 2.0, 3.0, 4.0), 5.0),
     "SparseCheetahDMC": ("cheetah", (2.0, 4.0, 6.0, 8.0), 10.0),
