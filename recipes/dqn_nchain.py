@@ -37,8 +37,8 @@ from utils_dqn import (  # noqa: E402  (the recipe's own helpers, next to this f
     make_qvalue_actor,
     uses_translation,
 )
-from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, run_name, save_checkpoint  # noqa: E402
-from utils_ppo import accepting_indices, target_machine, train_metrics, translated_table  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, make_run_dir, result_row, results_file, save_checkpoint  # noqa: E402
+from utils_ppo import accepting_indices, maybe_translate, target_machine, train_metrics  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 
@@ -46,15 +46,10 @@ CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, DQN_VARIANTS)
     torch.manual_seed(cfg.seed)
-    exp_name = cfg.logger.exp_name or run_name(cfg)
-    run_dir = Path(cfg.logger.dir) / exp_name
-    run_dir.mkdir(parents=True, exist_ok=True)
+    exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation
-    table, facts = translated_table(cfg) if uses_translation(cfg.variant) else (None, {})
-    if facts:
-        print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
-        print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}")
+    table = maybe_translate(cfg, uses_translation(cfg.variant))
 
     # ---------------------------------------------------------------- envs
     make_train_env = functools.partial(make_nchain_env, cfg, table, cfg.env.num_envs)

@@ -24,15 +24,15 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ppo_loop import train_ppo  # noqa: E402  (the recipe's own helpers, next to this file)
-from utils_common import load_config, run_name  # noqa: E402
+from utils_common import load_config, make_run_dir  # noqa: E402
 from utils_ppo import (  # noqa: E402
     VARIANTS,
     accepting_indices,
     make_models,
     make_target_env,
+    maybe_translate,
     observation_stats,
     target_machine,
-    translated_table,
     uses_translation,
 )
 
@@ -42,14 +42,10 @@ CONFIG = Path(__file__).resolve().parent / "config_ppo_ant.yaml"
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, VARIANTS)
     torch.manual_seed(cfg.seed)
-    exp_name = cfg.logger.exp_name or run_name(cfg)
-    run_dir = Path(cfg.logger.dir) / exp_name
-    run_dir.mkdir(parents=True, exist_ok=True)
+    exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation
-    table, facts = translated_table(cfg) if uses_translation(cfg.variant) else (None, {})
-    if facts:
-        print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
+    table = maybe_translate(cfg, uses_translation(cfg.variant))
 
     # ---------------------------------------------------------------- envs
     stats = observation_stats(cfg, cfg.seed)

@@ -27,8 +27,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ppo_loop import train_ppo  # noqa: E402  (the recipe's own helpers, next to this file)
-from utils_common import load_config, run_name  # noqa: E402
-from utils_ppo import accepting_indices, target_machine, translated_table, uses_translation  # noqa: E402
+from utils_common import load_config, make_run_dir  # noqa: E402
+from utils_ppo import accepting_indices, maybe_translate, target_machine, uses_translation  # noqa: E402
 from utils_sign import VARIANTS, make_sign_env, make_sign_models  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_ppo_sign.yaml"
@@ -37,14 +37,10 @@ CONFIG = Path(__file__).resolve().parent / "config_ppo_sign.yaml"
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, VARIANTS)
     torch.manual_seed(cfg.seed)
-    exp_name = cfg.logger.exp_name or run_name(cfg)
-    run_dir = Path(cfg.logger.dir) / exp_name
-    run_dir.mkdir(parents=True, exist_ok=True)
+    exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation
-    table, facts = translated_table(cfg) if uses_translation(cfg.variant) else (None, {})
-    if facts:
-        print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, potentials {facts['potentials']}")
+    table = maybe_translate(cfg, uses_translation(cfg.variant))
 
     # ---------------------------------------------------------------- envs
     make_train_env = functools.partial(make_sign_env, cfg, table, cfg.seed)

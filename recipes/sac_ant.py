@@ -28,16 +28,16 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from plot_results import plot_runs  # noqa: E402
-from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, result_row, results_file, run_name, save_checkpoint  # noqa: E402
+from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, make_run_dir, result_row, results_file, save_checkpoint  # noqa: E402
 from utils_dqn import uses_translation  # noqa: E402
 from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
     accepting_indices,
     evaluate,
     make_target_env,
+    maybe_translate,
     observation_stats,
     target_machine,
     train_metrics,
-    translated_table,
 )
 from utils_sac import SAC_VARIANTS, make_sac_models  # noqa: E402
 
@@ -47,14 +47,10 @@ CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, SAC_VARIANTS)
     torch.manual_seed(cfg.seed)
-    exp_name = cfg.logger.exp_name or run_name(cfg)
-    run_dir = Path(cfg.logger.dir) / exp_name
-    run_dir.mkdir(parents=True, exist_ok=True)
+    exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation
-    table, facts = translated_table(cfg) if uses_translation(cfg.variant) else (None, {})
-    if facts:
-        print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
+    table = maybe_translate(cfg, uses_translation(cfg.variant))
 
     # ---------------------------------------------------------------- envs
     stats = observation_stats(cfg, cfg.seed)

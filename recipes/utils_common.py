@@ -70,10 +70,13 @@ def make_logger(cfg: Config, run_dir: Path, exp_name: str) -> Any:
     return logger
 
 
-def run_name(cfg: Config) -> str:
-    """``<env>-<variant>[-<tag>]-s<seed>``: the default experiment name."""
+def make_run_dir(cfg: Config) -> tuple[str, Path]:
+    """The experiment name (``logger.exp_name``, or ``<env>-<variant>[-<tag>]-s<seed>``) and its folder, created."""
     tag = f"-{cfg.logger.tag}" if cfg.logger.tag else ""
-    return f"{cfg.env.name}-{cfg.variant}{tag}-s{cfg.seed}"
+    exp_name = cfg.logger.exp_name or f"{cfg.env.name}-{cfg.variant}{tag}-s{cfg.seed}"
+    run_dir = Path(cfg.logger.dir) / exp_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return exp_name, run_dir
 
 
 def result_row(cfg: Config, frames: int, metrics: dict[str, float]) -> dict[str, Any]:

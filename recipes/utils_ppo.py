@@ -78,6 +78,16 @@ def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
     return table, facts
 
 
+def maybe_translate(cfg: Config, used: bool) -> RewardTable | None:
+    """The translated table when ``used`` (the variant trains on it), printing the match, γ_R and potentials."""
+    if not used:
+        return None
+    table, facts = translated_table(cfg)
+    print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
+    print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}")
+    return table
+
+
 def env_options(cfg: Config) -> dict[str, Any]:
     """The target env's options from the config."""
     options: dict[str, Any] = {"max_steps": cfg.env.max_steps, "control_penalty": cfg.env.control_penalty}

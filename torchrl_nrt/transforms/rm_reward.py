@@ -94,6 +94,19 @@ class RewardMachineReward(Transform):
         u = require(tensordict, self.in_keys[1], name, hint)
         u_next = require(next_tensordict, self.in_keys[1], name, hint)
         transition = require(next_tensordict, self.in_keys[2], name, hint)
+        return self.write_reward(u, u_next, transition, next_tensordict, owner=name)
+
+    def write_reward(
+        self,
+        u: torch.Tensor,
+        u_next: torch.Tensor,
+        transition: torch.Tensor,
+        next_tensordict: TensorDictBase,
+        *,
+        owner: str | None = None,
+    ) -> TensorDictBase:
+        """Writes ``out_key`` for the step ``u → u_next`` by ``transition`` (the env's terms read from ``next_tensordict``)."""
+        name = owner or type(self).__name__
         terminated = require(next_tensordict, self.terminated_key, name)
         control = require(next_tensordict, self.control_key, name) if self.control_key is not None else None
         forward = require(next_tensordict, self.forward_key, name) if self.forward_key is not None else None

@@ -138,7 +138,7 @@ class RewardMachineStack(Compose):
                     flag = require(next_tensordict, key, type(self).__name__)
                     next_tensordict.set(key, flag | ended.reshape(flag.shape))
         if self.rewarder is not None:
-            self._reward(u, u_next, transition, next_tensordict)
+            self.rewarder.write_reward(u, u_next, transition, next_tensordict, owner=type(self).__name__)
         if self.observer is not None:
             next_tensordict.set(self.observer.out_keys[0], self.observer.eye[u_next])
         return next_tensordict
@@ -166,18 +166,6 @@ class RewardMachineStack(Compose):
         if self.observer is not None:
             next_tensordict.set(self.observer.out_keys[0], self.observer.eye[step.u_next].clone())
         return next_tensordict
-
-    def _reward(
-        self, u: torch.Tensor, u_next: torch.Tensor, transition: torch.Tensor, next_tensordict: TensorDictBase
-    ) -> None:
-        stage, name = self.rewarder, type(self).__name__
-        reward = require(next_tensordict, stage.reward_key, name)
-        terminated = require(next_tensordict, stage.terminated_key, name)
-        control = require(next_tensordict, stage.control_key, name) if stage.control_key is not None else None
-        forward = require(next_tensordict, stage.forward_key, name) if stage.forward_key is not None else None
-        delta = stage.table.reward(u, u_next, transition, terminated, control, forward).reshape(reward.shape)
-        delta = delta.to(reward.dtype)
-        next_tensordict.set(stage.out_key, reward + delta if stage.add_env_reward else delta)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         tensordict_reset = super()._reset(tensordict, tensordict_reset)
