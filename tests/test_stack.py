@@ -79,12 +79,13 @@ def machine_and_table(seed: int, terminal_potential: str):
     return rm, props, table
 
 
-def rollout_both(rm, props, table, labels, scheduled, batch_size, *, scalar=True):
+def rollout_both(rm, props, table, labels, scheduled, batch_size, *, scalar=True, written=True):
     conditions = scripted_conditions(props)
     compose = Compose(*E.rm_stack(rm, conditions, 4, table))
-    fused = RewardMachineStack(rm, conditions, table, write_labels=True, write_transition=True)
+    fused = RewardMachineStack(rm, conditions, table, write_labels=written, write_transition=written)
+    assert fused._fast is not None  # plain comparisons on a table-mode machine
     if not scalar:
-        fused._scalar = None  # force the tensor path
+        fused._fast = None  # force the tensor path
     out = []
     for stack in (compose, fused):
         env = TransformedEnv(ScriptedLabelEnv(labels, scheduled, batch_size=batch_size, reward_ctrl=True), stack)
@@ -92,16 +93,17 @@ def rollout_both(rm, props, table, labels, scheduled, batch_size, *, scalar=True
     return out
 
 
+@pytest.mark.parametrize("written", [False, True], ids=["entries-local", "entries-written"])
 @pytest.mark.parametrize("terminal_potential", ["zero", "keep"])
 @pytest.mark.parametrize("seed", range(6))
-def test_fused_single_env_equals_the_compose(seed, terminal_potential):
+def test_fused_single_env_equals_the_compose(seed, terminal_potential, written):
     rm, props, table = machine_and_table(seed, terminal_potential)
     gen = torch.Generator().manual_seed(seed)
     labels = torch.rand(300, len(props), generator=gen) < 0.3
     scheduled = torch.rand(300, generator=gen) < 0.04
-    expected, got = rollout_both(rm, props, table, labels, scheduled, [])
+    expected, got = rollout_both(rm, props, table, labels, scheduled, [], written=written)
     assert int(expected["next", "done"].sum()) > 5  # several episodes: resets happened
-    for key in [*ENTRIES, "rm_labels", "rm_transition"]:
+    for key in [*ENTRIES, "rm_labels", "rm_transition"] if written else ENTRIES:
         torch.testing.assert_close(got["next", key], expected["next", key], msg=key)
     torch.testing.assert_close(got["rm_state"], expected["rm_state"])
 
@@ -128,3 +130,49 @@ def test_a_table_for_another_machine_is_refused():
     other = RewardTable.from_machine(E.cheetah_rm())
     with pytest.raises(RewardTableError, match=r"the reward table has \d+ transitions and 6 states, the machine 5 transitions and 3 states"):
         RewardMachineStack(rm, E.count_conditions(), other)
+
+
+def test_scalar_labels_equal_the_tensor_labeler_on_every_dtype():
+    """Thresholds between two float32 values, fractional thresholds on integers, bools: same bits."""
+    from tensordict import TensorDict
+
+    from torchrl_nrt.transforms import LabelingTransform
+    from torchrl_nrt.transforms._scalar import ScalarLabeler
+
+    thr = 2.00000015  # not a float32: rounds up to 2.00000024, which is > thr in float64
+    conditions = {
+        "a": {"key": "f32", "op": ">", "value": thr},
+        "b": {"key": "f32", "op": "<=", "value": thr},
+        "c": {"key": "f64", "op": ">=", "value": thr},
+        "d": {"key": "i64", "op": "<", "value": 2.5},
+        "e": {"key": "i64", "op": "==", "value": 3},
+        "f": {"key": "flag", "op": ">", "value": 0.5},
+        "g": {"key": "vec", "index": 1, "op": "!=", "value": -1.0},
+    }
+    labeler = LabelingTransform(list(conditions), conditions)
+    scalar = ScalarLabeler(labeler.conditions)
+    f32 = torch.tensor([2.0, 2.0000002, 1.9999999, thr], dtype=torch.float32)
+    for x32 in f32:
+        for x64, n, flag in [(thr, 2, True), (2.0, 3, False), (2.0000002, -7, True)]:
+            td = TensorDict(
+                {"f32": x32, "f64": torch.tensor(x64, dtype=torch.float64), "i64": torch.tensor(n),
+                 "flag": torch.tensor(flag), "vec": torch.tensor([0.0, -1.0 if flag else 4.0])},
+                batch_size=[],
+            )
+            expected = labeler.label(None, td)
+            bits = sum(1 << i for i, hit in enumerate(expected.tolist()) if hit)
+            assert scalar.bits(td) == bits, (x32, x64, n, flag)
+
+
+def test_scalar_labeler_reports_missing_and_misshapen_entries():
+    from tensordict import TensorDict
+
+    from torchrl_nrt.errors import LabelError, MissingEntryError
+    from torchrl_nrt.transforms.conditions import condition_from_dict
+    from torchrl_nrt.transforms._scalar import ScalarLabeler
+
+    scalar = ScalarLabeler([condition_from_dict({"key": "x", "op": ">", "value": 1.0})])
+    with pytest.raises(MissingEntryError, match=r"LabelingTransform needs the entry 'x', which is missing; present: \['y'\]"):
+        scalar.bits(TensorDict({"y": torch.zeros(())}, []))
+    with pytest.raises(LabelError, match=r"entry 'x' has shape \(3,\), expected \(\) \(or give an 'index' into its last dim\)"):
+        scalar.bits(TensorDict({"x": torch.zeros(3)}, []))

@@ -318,3 +318,17 @@ def test_stack_runs_on_cuda():
     data = env.rollout(10, count_up(env))
     assert data["next", "rm_state"].device.type == "cuda"
     assert data["next", "rm_state"].tolist() == [0, 1, 1, 2]
+
+
+def test_integer_entries_compare_with_fractional_thresholds_exactly():
+    """An int64 entry against 2.5 (and past float32's exact range): compared in float64, grouped or not."""
+    from tensordict import TensorDict
+
+    from torchrl_nrt.transforms.conditions import condition_from_dict
+
+    conditions = {"low": {"key": "n", "op": "<", "value": 2.5}, "big": {"key": "n", "op": ">", "value": 16777216}}
+    td = TensorDict({"n": torch.tensor([2, 3, 16777217])}, [3])
+    labels = LabelingTransform(["low", "big"], conditions).label(None, td)
+    assert labels.tolist() == [[True, False], [False, False], [False, True]]
+    for i, p in enumerate(["low", "big"]):
+        assert condition_from_dict(conditions[p]).evaluate(td).tolist() == labels[:, i].tolist()

@@ -1,78 +1,182 @@
 """The single-env fast path of :class:`~torchrl_nrt.transforms.RewardMachineStack`.
 
 With one env on the CPU (``GymEnv`` and friends, batch size ``[]``) every tensor op of the
-stack's step costs its dispatch (a few µs) for one number. This module holds the same tables as
-Python lists, so one step is a few list lookups and float operations; the stack converts at the
-edges (one ``.item()`` per entry read, one tensor per entry written). The results equal the
-tensor path's (tested on random label streams), which the stack uses for every other batch
-shape and device.
+stack's step costs its dispatch (a few µs) for one number. :class:`ScalarStack` holds the same
+tables as Python lists and reads the label entries as Python numbers, so one step is one entry
+read per labelled quantity, a few list lookups and float operations, and one write per entry. The
+results equal the tensor path's (tested on random label streams), which the stack uses for every
+other batch shape and device, and when the labels come from a label function.
 
 Hand-written rather than ``torch.compile``: a compiled graph's call overhead is itself tens of
-µs, the size of the whole step here.
+µs, the size of the whole step here. Written as one flat method on plain attributes because in a
+rollout every extra Python call and ``nn.Module`` attribute lookup between two simulator steps
+runs cold (``benchmarks/bench_stack_overhead.py``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
 
-from torchrl_nrt.rm.compiled import CompiledRewardMachine
+from torchrl_nrt.rm.compiled import CompiledRewardMachine, all_assignments
 from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.transforms._common import require
+from torchrl_nrt.transforms.conditions import _OPS, Compare, Condition, read_entry
 
-__all__ = ["ScalarStep", "ScalarTables"]
+__all__ = ["ScalarLabeler", "ScalarStack", "StackKeys"]
+
+
+class ScalarLabeler:
+    """The label bits of one env's ``next_tensordict`` from plain comparisons, without a label tensor.
+
+    One entry read per ``(key, index)``, one ``.item()``, then Python comparisons; proposition ``i``
+    sets bit ``2**i`` (the compiled machine's bit order). A floating entry is compared with the
+    thresholds rounded to its dtype, an integer or bool entry in float64: the same results as
+    :class:`~torchrl_nrt.transforms.LabelingTransform`'s tensor comparisons (tested).
+
+    Args:
+        conditions: one :class:`~torchrl_nrt.transforms.conditions.Compare` per proposition, in order.
+
+    Raises:
+        ValueError: a condition is not a plain comparison (use the tensor labeler).
+    """
+
+    def __init__(self, conditions: Sequence[Condition]) -> None:
+        groups: dict[tuple[NestedKey, int | None], list[tuple[Callable[[float, float], bool], float, int]]] = {}
+        for i, cond in enumerate(conditions):
+            if not isinstance(cond, Compare):
+                raise ValueError(f"ScalarLabeler takes plain comparisons only, got {type(cond).__name__!r}")
+            groups.setdefault((cond.key, cond.index), []).append((_OPS[cond.op], float(cond.value), 1 << i))
+        self._groups = list(groups.items())
+        self._rounded: dict[tuple[int, torch.dtype], list[tuple[Callable[[float, float], bool], float, int]]] = {}
+
+    def _members(self, g: int, dtype: torch.dtype) -> list[tuple[Callable[[float, float], bool], float, int]]:
+        """Group ``g``'s (op, threshold, bit), thresholds as the tensor path compares them with ``dtype``."""
+        out = self._rounded.get((g, dtype))
+        if out is None:
+            members = self._groups[g][1]
+            values = torch.tensor([v for _, v, _ in members], dtype=torch.float64)
+            rounded = (values.to(dtype) if dtype.is_floating_point else values).tolist()
+            out = [(op, v, bit) for (op, _, bit), v in zip(members, rounded)]
+            self._rounded[(g, dtype)] = out
+        return out
+
+    def bits(self, next_tensordict: TensorDictBase) -> int:
+        """The label bits (an int in ``[0, 2**P)``) of an env of batch size ``[]``."""
+        bits = 0
+        for g, ((key, index), _) in enumerate(self._groups):
+            x = next_tensordict.get(key, None)
+            if x is None:
+                require(next_tensordict, key, "LabelingTransform")  # raises, naming the entry
+            if index is not None:
+                x = x[..., index]
+            if x.ndim > 1 or x.numel() != 1:
+                read_entry(next_tensordict, key, index)  # raises the tensor path's shape error
+            value = x.item()
+            for op, threshold, bit in self._members(g, x.dtype):
+                if op(value, threshold):
+                    bits |= bit
+        return bits
 
 
 @dataclass(frozen=True)
-class ScalarStep:
-    """One step's results: next state, transition id, whether the next state is terminal."""
+class StackKeys:
+    """The entries the stack reads and writes (``None``: that stage is absent) and what it writes."""
 
-    u_next: int
-    transition: int
-    ended: bool
+    owner: str
+    state: NestedKey
+    labels: NestedKey | None  # None: the labels are not written
+    transition: NestedKey | None  # None: the transition id is not written
+    terminated: NestedKey
+    done: NestedKey
+    reward: NestedKey | None
+    reward_out: NestedKey | None
+    add_env_reward: bool
+    control: NestedKey | None
+    forward: NestedKey | None
+    onehot: NestedKey | None
 
 
-class ScalarTables:
-    """A compiled machine's table mode (and optionally a reward table) as Python lists.
+class ScalarStack:
+    """The fused step for one env on the CPU: Python tables, Python label bits, one write per entry.
 
     Args:
         compiled: the machine, in table mode (``compiled.mode == "table"``).
         table: the reward table, or ``None``.
+        labeler: the label bits.
+        keys: the entries.
+        onehot: the one-hot rows (``[S, S]``), or ``None``.
 
     Raises:
         ValueError: ``compiled`` is in clause mode (too many propositions for a full table).
     """
 
-    def __init__(self, compiled: CompiledRewardMachine, table: RewardTable | None = None) -> None:
+    def __init__(
+        self,
+        compiled: CompiledRewardMachine,
+        table: RewardTable | None,
+        labeler: ScalarLabeler,
+        keys: StackKeys,
+        onehot: torch.Tensor | None,
+    ) -> None:
         if compiled.mode != "table":
-            raise ValueError("ScalarTables needs a machine compiled in table mode")
+            raise ValueError("ScalarStack needs a machine compiled in table mode")
+        self.labeler, self.keys = labeler, keys
         self.next_table: list[list[int]] = compiled.next_table.tolist()
         self.target: list[int] = compiled.transition_target.tolist()
         self.terminal: list[bool] = compiled.terminal.tolist()
-        self.powers = np.asarray(compiled.powers.tolist(), dtype=np.int64)
-        self.table = table
+        self.states = [torch.tensor(i) for i in range(compiled.num_states)]
+        self.label_rows = list(all_assignments(compiled.num_props).unbind(0)) if keys.labels is not None else []
+        self.onehot = list(onehot.unbind(0)) if onehot is not None else []
         if table is not None:
             self.constant: list[float] = table.constant_coef.tolist()
             self.control: list[float] = table.control_coef.tolist()
             self.forward: list[float] = table.forward_coef.tolist()
-            self.shaping: list[float] = table.shaping_weight.tolist()
+            self.shaping: list[bool] = table.shaping.tolist()
             self.potentials: list[float] = table.potentials.tolist()
             self.gamma = table.gamma
             self.zero_on_termination = table.terminal_potential == "zero"
-            self.any_shaping = bool(table.shaping.any())
 
-    def step(self, u: int, labels: np.ndarray) -> ScalarStep:
-        """The transition from state index ``u`` on one bool label vector."""
-        bits = int(labels @ self.powers) if labels.size else 0
-        transition = self.next_table[u][bits]
-        u_next = self.target[transition]
-        return ScalarStep(u_next, transition, self.terminal[u_next])
+    def step(self, u: int, next_tensordict: TensorDictBase) -> TensorDictBase:
+        """Writes the step from state index ``u`` into ``next_tensordict`` (see the stack's ``_step``).
 
-    def reward(self, u: int, step: ScalarStep, terminated: bool, control: float, forward: float) -> float:
-        """The table's reward of ``step`` (see :meth:`RewardTable.reward`)."""
-        t = step.transition
-        out = self.constant[t] + self.control[t] * control + self.forward[t] * forward
-        if self.any_shaping and self.shaping[t]:
-            nxt = 0.0 if (terminated and self.zero_on_termination) else self.potentials[step.u_next]
-            out += self.gamma * nxt - self.potentials[u]
-        return out
+        Reads ``terminated`` only when the transition's shaping zeroes the potential on termination,
+        and the env's reward terms only when the transition's coefficient is not 0 (their presence is
+        checked on the specs by :class:`~torchrl_nrt.transforms.RewardMachineReward`).
+        """
+        k = self.keys
+        bits = self.labeler.bits(next_tensordict)
+        t = self.next_table[u][bits]
+        u_next = self.target[t]
+        ended = self.terminal[u_next]
+        next_tensordict.set(k.state, self.states[u_next].clone())
+        if k.labels is not None:
+            next_tensordict.set(k.labels, self.label_rows[bits].clone())
+        if k.transition is not None:
+            next_tensordict.set(k.transition, torch.tensor(t))
+        if ended:
+            for key in (k.terminated, k.done):
+                next_tensordict.set(key, torch.ones_like(require(next_tensordict, key, k.owner)))
+        if k.reward is not None:
+            reward = require(next_tensordict, k.reward, k.owner)
+            delta = self.constant[t]
+            if k.control is not None and self.control[t]:
+                delta += self.control[t] * float(next_tensordict.get(k.control))
+            if k.forward is not None and self.forward[t]:
+                delta += self.forward[t] * float(next_tensordict.get(k.forward))
+            if self.shaping[t]:
+                terminated = ended or (self.zero_on_termination and bool(require(next_tensordict, k.terminated, k.owner)))
+                after = 0.0 if (terminated and self.zero_on_termination) else self.potentials[u_next]
+                delta += self.gamma * after - self.potentials[u]
+            if not k.add_env_reward:
+                value = torch.full_like(reward, delta)
+            else:
+                value = reward + delta if delta else reward.clone()
+            next_tensordict.set(k.reward_out, value)
+        if k.onehot is not None:
+            next_tensordict.set(k.onehot, self.onehot[u_next].clone())
+        return next_tensordict

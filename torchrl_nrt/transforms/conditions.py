@@ -105,8 +105,9 @@ class Compare:
         return frozenset({self.key})
 
     def evaluate(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """Bool tensor of ``tensordict.batch_size``."""
-        return _OPS[self.op](read_entry(tensordict, self.key, self.index), self.value)
+        """Bool tensor of ``tensordict.batch_size`` (integer and bool entries compared in float64)."""
+        x = read_entry(tensordict, self.key, self.index)
+        return _OPS[self.op](x if x.is_floating_point() else x.to(torch.float64), self.value)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""

@@ -47,6 +47,17 @@ def _propositions(rm_or_props: RewardMachine | Sequence[str]) -> tuple[str, ...]
     return tuple(rm_or_props)
 
 
+def _comparable(x: torch.Tensor, thresholds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``x`` and the float64 ``thresholds`` in one dtype, compared as ``x <op> float(value)`` would be.
+
+    A floating entry keeps its dtype (the thresholds are rounded to it, as PyTorch does with a Python
+    float); an integer or bool entry is compared in float64, so ``2 < 2.5`` holds.
+    """
+    if x.is_floating_point():
+        return x, thresholds.to(x.dtype)
+    return x.to(torch.float64), thresholds
+
+
 class LabelingTransform(Transform):
     """Writes the label vector of s' from declarative conditions or from a tensor function.
 
@@ -124,7 +135,8 @@ class LabelingTransform(Transform):
             else:
                 key, index, op, buffer = step
                 x = read_entry(tensordict, key, index)
-                parts.append(compare(x.unsqueeze(-1), op, getattr(self, buffer).to(x.dtype)))
+                x, thresholds = _comparable(x.unsqueeze(-1), getattr(self, buffer))
+                parts.append(compare(x, op, thresholds))
         labels = parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
         return labels if self._identity_order else labels[..., self._order]
 

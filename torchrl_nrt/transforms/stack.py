@@ -42,8 +42,8 @@ from torchrl.envs import Compose
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms._common import require
-from torchrl_nrt.transforms._scalar import ScalarTables
-from torchrl_nrt.transforms.conditions import Condition
+from torchrl_nrt.transforms._scalar import ScalarLabeler, ScalarStack, StackKeys
+from torchrl_nrt.transforms.conditions import Compare, Condition
 from torchrl_nrt.transforms.keys import RM_LABELS_KEY, RM_STATE_KEY, RM_STATE_ONEHOT_KEY, RM_TRANSITION_KEY, SHAPED_REWARD_KEY
 from torchrl_nrt.transforms.labeling import LabelFunction, LabelingTransform
 from torchrl_nrt.transforms.rm_observation import RewardMachineStateObservation
@@ -115,16 +115,43 @@ class RewardMachineStack(Compose):
         super().__init__(*parts)
         self.labeler, self.tracker, self.rewarder, self.observer = labeler, tracker, rewarder, observer
         self._dropped = [k for k, keep in ((labels_key, write_labels), (transition_key, write_transition)) if not keep]
-        compiled = tracker.compiled
-        self._scalar = ScalarTables(compiled, table) if compiled.mode == "table" else None
+        assert not any(stage.in_keys_inv for stage in parts), "_inv_call below skips the inverse pass"
+        self._fast = self._fast_path(labeler, table, write_labels, write_transition)
+
+    def _fast_path(
+        self, labeler: LabelingTransform, table: RewardTable | None, write_labels: bool, write_transition: bool
+    ) -> ScalarStack | None:
+        """The single-env CPU step, where it applies: plain comparisons and a table-mode machine."""
+        conditions = labeler.conditions
+        compiled = self.tracker.compiled
+        if conditions is None or compiled.mode != "table" or not all(isinstance(c, Compare) for c in conditions):
+            return None
+        tracker, rewarder, observer = self.tracker, self.rewarder, self.observer
+        keys = StackKeys(
+            owner=type(self).__name__,
+            state=tracker.state_key,
+            labels=tracker.labels_key if write_labels else None,
+            transition=tracker.transition_key if write_transition else None,
+            terminated=tracker.terminated_key,
+            done=tracker.done_key,
+            reward=rewarder.reward_key if rewarder is not None else None,
+            reward_out=rewarder.out_key if rewarder is not None else None,
+            add_env_reward=rewarder.add_env_reward if rewarder is not None else True,
+            control=rewarder.control_key if rewarder is not None else None,
+            forward=rewarder.forward_key if rewarder is not None else None,
+            onehot=observer.out_keys[0] if observer is not None else None,
+        )
+        return ScalarStack(compiled, table, ScalarLabeler(conditions), keys, observer.eye if observer is not None else None)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        fast = self._fast
+        if fast is not None:
+            u = require(tensordict, fast.keys.state, fast.keys.owner, "; was the env reset?")
+            if u.ndim == 0 and u.is_cpu:
+                return fast.step(int(u), next_tensordict)
         tracker, compiled = self.tracker, self.tracker.compiled
-        labels = self.labeler.label(tensordict, next_tensordict)
         u = require(tensordict, tracker.state_key, type(self).__name__, "; was the env reset?")
-        if self._scalar is not None and u.ndim == 0 and u.device.type == "cpu":
-            compiled.check_labels(u, labels)
-            return self._scalar_step(int(u), labels, next_tensordict)
+        labels = self.labeler.label(tensordict, next_tensordict)
         u_next, transition = compiled.step(u, labels)
         next_tensordict.set(tracker.state_key, u_next)
         if tracker.labels_key not in self._dropped:
@@ -143,29 +170,19 @@ class RewardMachineStack(Compose):
             next_tensordict.set(self.observer.out_keys[0], self.observer.eye[u_next])
         return next_tensordict
 
-    def _scalar_step(self, u: int, labels: torch.Tensor, next_tensordict: TensorDictBase) -> TensorDictBase:
-        """:meth:`_step` for one env on the CPU, on the Python tables."""
-        tracker, tables, name = self.tracker, self._scalar, type(self).__name__
-        step = tables.step(u, labels.numpy())  # type: ignore[union-attr]
-        next_tensordict.set(tracker.state_key, torch.tensor(step.u_next))
-        if tracker.labels_key not in self._dropped:
-            next_tensordict.set(tracker.labels_key, labels)
-        if tracker.transition_key not in self._dropped:
-            next_tensordict.set(tracker.transition_key, torch.tensor(step.transition))
-        if step.ended:
-            for key in (tracker.terminated_key, tracker.done_key):
-                next_tensordict.set(key, torch.ones_like(require(next_tensordict, key, name)))
-        stage = self.rewarder
-        if stage is not None:
-            reward = require(next_tensordict, stage.reward_key, name)
-            terminated = step.ended or bool(require(next_tensordict, stage.terminated_key, name))
-            control = float(require(next_tensordict, stage.control_key, name)) if stage.control_key is not None else 0.0
-            forward = float(require(next_tensordict, stage.forward_key, name)) if stage.forward_key is not None else 0.0
-            delta = tables.reward(u, step, terminated, control, forward)  # type: ignore[union-attr]
-            next_tensordict.set(stage.out_key, reward + delta if stage.add_env_reward else torch.full_like(reward, delta))
-        if self.observer is not None:
-            next_tensordict.set(self.observer.out_keys[0], self.observer.eye[step.u_next].clone())
-        return next_tensordict
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return tensordict  # no stage transforms the env's inputs (checked at construction)
+
+    def _post_step_mdp_hooks(
+        self, tensordict: TensorDictBase, tensordict_: TensorDictBase
+    ) -> tuple[TensorDictBase, TensorDictBase]:
+        return tensordict, tensordict_  # no stage has a post-step hook (run after every step otherwise)
+
+    def transform_env_batch_size(self, batch_size: torch.Size) -> torch.Size:
+        return batch_size  # read on every ``env.batch_size``; no stage changes it
+
+    def transform_env_device(self, device: torch.device) -> torch.device:
+        return device  # no stage changes it
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         tensordict_reset = super()._reset(tensordict, tensordict_reset)
