@@ -18,18 +18,17 @@ from __future__ import annotations
 
 import functools
 import sys
-import time
 from pathlib import Path
 
 import torch
-import tqdm
 from tensordict.nn import TensorDictSequential
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_results import plot_runs  # noqa: E402
+from offpolicy_loop import train_offpolicy  # noqa: E402
+from utils_common import load_config, make_run_dir  # noqa: E402
 from utils_dqn import (  # noqa: E402  (the recipe's own helpers, next to this file)
     DQN_VARIANTS,
     evaluate_batched,
@@ -37,8 +36,7 @@ from utils_dqn import (  # noqa: E402  (the recipe's own helpers, next to this f
     make_qvalue_actor,
     uses_translation,
 )
-from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, make_run_dir, result_row, results_file, save_checkpoint  # noqa: E402
-from utils_ppo import accepting_indices, maybe_translate, target_machine, train_metrics  # noqa: E402
+from utils_ppo import accepting_indices, maybe_translate, target_machine  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 
@@ -78,89 +76,37 @@ def main(argv: list[str]) -> None:
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size)
 
-    # ---------------------------------------------------------------- resume
-    frames, restored = 0, False
     state = {"loss": loss_module, "optim": optim, "exploration": greedy}
-    if cfg.checkpoint.resume:
-        frames, restored = load_checkpoint(cfg.checkpoint.resume, state, buffer if cfg.checkpoint.buffer else None)
-        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames (buffer {'restored' if restored else 'empty'})")
 
-    # ---------------------------------------------------------------- collector, logger
-    remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
-    # random actions only on a fresh start; a resumed run refills an empty buffer with its (ε-greedy) policy
-    random_frames = 0 if cfg.checkpoint.resume else cfg.collector.init_random_frames
-    warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
-    common = {
-        "frames_per_batch": cfg.collector.frames_per_batch,
-        "total_frames": remaining,
-        "init_random_frames": random_frames,
-    }
-    collector = make_collector(cfg, make_train_env, train_env, explore, **common)
-    logger = make_logger(cfg, run_dir, exp_name)
-    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
+    def update(batch_frames: int) -> tuple[int, dict[str, float]]:
+        greedy.step(batch_frames)  # ε anneals over the frames after the random ones
+        for _ in range(cfg.loss.num_updates):
+            out = loss_module(buffer.sample())
+            optim.zero_grad()
+            out["loss"].backward()
+            torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
+            optim.step()
+            target_updater.step()
+        return cfg.loss.num_updates, {"train/loss": float(out["loss"].detach())}
 
-    # ---------------------------------------------------------------- training loop
-    start_frames = frames
-    next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
-    visited = torch.zeros(num_states, dtype=torch.bool)
-    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=2.0)
-    start = time.time()
-    updates = 0
-    out = None
-    for data in collector:
-        frames += data.numel()
-        metrics = train_metrics(data, num_states, accepting, table is not None)
-        visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
-        buffer.extend(data.reshape(-1))
-        if len(buffer) >= warmup:  # ε anneals over the frames after the random ones
-            greedy.step(data.numel())
-            for _ in range(cfg.loss.num_updates):
-                out = loss_module(buffer.sample())
-                optim.zero_grad()
-                out["loss"].backward()
-                torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
-                optim.step()
-                target_updater.step()
-                updates += 1
-        collector.update_policy_weights_()
-        if out is not None:
-            metrics["train/loss"] = float(out["loss"].detach())
-        metrics["train/epsilon"] = float(greedy.eps)
-        metrics["train/updates"] = updates
-        metrics["time/fps"] = (frames - start_frames) / max(time.time() - start, 1e-6)
-        metrics["rm/coverage"] = float(visited.float().mean())
-        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
-            metrics.update(evaluate_batched(eval_env, actor, cfg.env.max_steps, accepting))
-            append_result(results, result_row(cfg, frames, metrics))
-            next_eval += cfg.eval.interval
-        if frames >= next_ckpt:
-            save_checkpoint(run_dir, state, frames, buffer if cfg.checkpoint.buffer else None)
-            next_ckpt += cfg.checkpoint.every
-        if logger is not None:
-            for key, value in metrics.items():
-                logger.log_scalar(key, value, step=frames)
-        bar.update(data.numel())
-        bar.set_postfix(
-            ret=metrics.get("train/episode_reward", float("nan")),
-            success=metrics.get("eval/success_rate", "-"),
-            eps=round(float(greedy.eps), 3),
-            rm_cov=metrics["rm/coverage"],
-            refresh=False,  # the bar redraws every mininterval seconds, not every batch
-        )
-    bar.close()
-    collector.shutdown()
-
-    # ---------------------------------------------------------------- final evaluation, checkpoint, plot
-    final = evaluate_batched(eval_env, actor, cfg.env.max_steps, accepting)
-    append_result(results, result_row(cfg, frames, final))
-    if logger is not None:
-        for key, value in final.items():
-            logger.log_scalar(key, value, step=frames)
-    save_checkpoint(run_dir, state, frames, buffer if cfg.checkpoint.buffer else None)
-    picture = plot_runs([results], run_dir / "learning_curve.png", title=exp_name)
-    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.3f} after {frames} frames")
-    print(f"results: {results}; curve: {picture}")
-
+    # ---------------------------------------------------------------- the loop (offpolicy_loop.train_offpolicy)
+    train_offpolicy(
+        cfg,
+        run_dir,
+        exp_name,
+        make_train_env,
+        train_env,
+        explore,
+        state,
+        buffer,
+        update,
+        lambda: evaluate_batched(eval_env, actor, cfg.env.max_steps, accepting),
+        accepting=accepting,
+        num_states=num_states,
+        shaped=table is not None,
+        batch_metrics=lambda: {"train/epsilon": float(greedy.eps)},
+        postfix=lambda: {"eps": round(float(greedy.eps), 3)},
+    )
 
 if __name__ == "__main__":
     main(sys.argv[1:])

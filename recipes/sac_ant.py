@@ -18,17 +18,15 @@ from __future__ import annotations
 
 import functools
 import sys
-import time
 from pathlib import Path
 
 import torch
-import tqdm
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SACLoss, SoftUpdate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_results import plot_runs  # noqa: E402
-from utils_common import append_result, load_checkpoint, load_config, make_collector, make_logger, make_run_dir, result_row, results_file, save_checkpoint  # noqa: E402
+from offpolicy_loop import train_offpolicy  # noqa: E402
+from utils_common import load_config, make_run_dir  # noqa: E402
 from utils_dqn import uses_translation  # noqa: E402
 from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
     accepting_indices,
@@ -37,7 +35,6 @@ from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this f
     maybe_translate,
     observation_stats,
     target_machine,
-    train_metrics,
 )
 from utils_sac import SAC_VARIANTS, make_sac_models  # noqa: E402
 
@@ -78,90 +75,40 @@ def main(argv: list[str]) -> None:
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size)
 
-    # ---------------------------------------------------------------- resume
-    frames, restored = 0, False
     state = {"loss": loss_module, "optim": optim}
-    if cfg.checkpoint.resume:
-        frames, restored = load_checkpoint(cfg.checkpoint.resume, state, buffer if cfg.checkpoint.buffer else None)
-        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames (buffer {'restored' if restored else 'empty'})")
 
-    # ---------------------------------------------------------------- collector, logger
-    remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
-    # random actions only on a fresh start; a resumed run refills an empty buffer with its policy
-    random_frames = 0 if cfg.checkpoint.resume else cfg.collector.init_random_frames
-    warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
-    common = {
-        "frames_per_batch": cfg.collector.frames_per_batch,
-        "total_frames": remaining,
-        "init_random_frames": random_frames,
-    }
-    collector = make_collector(cfg, make_train_env, train_env, actor, **common)
-    logger = make_logger(cfg, run_dir, exp_name)
-    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
+    def update(batch_frames: int) -> tuple[int, dict[str, float]]:
+        steps = max(int(batch_frames * cfg.loss.utd_ratio), 1)
+        for _ in range(steps):
+            out = loss_module(buffer.sample())
+            loss = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+            optim.zero_grad()
+            loss.backward()
+            if cfg.optim.max_grad_norm > 0:
+                torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
+            optim.step()
+            target_updater.step()
+        metrics = {f"train/{k}": float(v.detach()) for k, v in out.items() if k.startswith("loss_")}
+        metrics["train/alpha"] = float(out["alpha"].detach())
+        metrics["train/entropy"] = float(out["entropy"].detach())
+        return steps, metrics
 
-    # ---------------------------------------------------------------- training loop
-    start_frames = frames
-    next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
-    visited = torch.zeros(num_states, dtype=torch.bool)
-    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=2.0)
-    start = time.time()
-    updates = 0
-    out = None
-    for data in collector:
-        frames += data.numel()
-        metrics = train_metrics(data, num_states, accepting, table is not None)
-        visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
-        buffer.extend(data.reshape(-1))
-        if len(buffer) >= warmup:
-            for _ in range(max(int(data.numel() * cfg.loss.utd_ratio), 1)):
-                out = loss_module(buffer.sample())
-                loss = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
-                optim.zero_grad()
-                loss.backward()
-                if cfg.optim.max_grad_norm > 0:
-                    torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
-                optim.step()
-                target_updater.step()
-                updates += 1
-        collector.update_policy_weights_()
-        if out is not None:
-            metrics.update({f"train/{k}": float(v.detach()) for k, v in out.items() if k.startswith("loss_")})
-            metrics["train/alpha"] = float(out["alpha"].detach())
-            metrics["train/entropy"] = float(out["entropy"].detach())
-        metrics["train/updates"] = updates
-        metrics["time/fps"] = (frames - start_frames) / max(time.time() - start, 1e-6)
-        metrics["rm/coverage"] = float(visited.float().mean())
-        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
-            metrics.update(evaluate(eval_env, actor, cfg.eval.episodes, accepting))
-            append_result(results, result_row(cfg, frames, metrics))
-            next_eval += cfg.eval.interval
-        if frames >= next_ckpt:
-            save_checkpoint(run_dir, state, frames, buffer if cfg.checkpoint.buffer else None)
-            next_ckpt += cfg.checkpoint.every
-        if logger is not None:
-            for key, value in metrics.items():
-                logger.log_scalar(key, value, step=frames)
-        bar.update(data.numel())
-        bar.set_postfix(
-            ret=metrics.get("train/episode_reward", float("nan")),
-            success=metrics.get("eval/success_rate", "-"),
-            rm_cov=metrics["rm/coverage"],
-            refresh=False,  # the bar redraws every mininterval seconds, not every batch
-        )
-    bar.close()
-    collector.shutdown()
-
-    # ---------------------------------------------------------------- final evaluation, checkpoint, plot
-    final = evaluate(eval_env, actor, cfg.eval.episodes, accepting)
-    append_result(results, result_row(cfg, frames, final))
-    if logger is not None:
-        for key, value in final.items():
-            logger.log_scalar(key, value, step=frames)
-    save_checkpoint(run_dir, state, frames, buffer if cfg.checkpoint.buffer else None)
-    picture = plot_runs([results], run_dir / "learning_curve.png", title=exp_name)
-    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.1f} after {frames} frames")
-    print(f"results: {results}; curve: {picture}")
-
+    # ---------------------------------------------------------------- the loop (offpolicy_loop.train_offpolicy)
+    train_offpolicy(
+        cfg,
+        run_dir,
+        exp_name,
+        make_train_env,
+        train_env,
+        actor,
+        state,
+        buffer,
+        update,
+        lambda: evaluate(eval_env, actor, cfg.eval.episodes, accepting),
+        accepting=accepting,
+        num_states=num_states,
+        shaped=table is not None,
+    )
 
 if __name__ == "__main__":
     main(sys.argv[1:])
