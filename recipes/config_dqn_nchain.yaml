@@ -15,8 +15,10 @@ env:
 nrt:
   source: NChain-5           # the shipped source artifact (torchrl_nrt.envs.load_source; made by
                              # recipes/train_source.py --env NChain-5), or a path to a .json artifact
-  shaping: auto              # auto: progress on machines without cycles, paper on machines with cycles (docs/shaping_study.md)
-                             # progress: offset, span = fraction x task reward, γ_R = 1, progress kept | paper: Eq. 7 as printed
+  shaping: progress          # progress (γ_R = the agent's γ on this cyclic machine): fastest with the RM state observed
+                             # (model.rm_observation); paper: Eq. 7 as printed (the paper-faithful setting);
+                             # auto: progress on machines without cycles, paper on machines with cycles — use auto
+                             # (or paper) with model.rm_observation=false: progress then collapses (docs/shaping_study.md §4)
   gamma: null                # shaping discount γ_R; null: 1 for progress (the agent's γ on cyclic machines), the source's γ for paper
   fraction: 0.5              # progress: the potentials' span as a share of the task reward
   scale: 1.0                 # factor on the translated potentials
@@ -56,7 +58,8 @@ optim:
 
 model:
   hidden: [64, 64]           # MLP sizes of the Q network (ReLU)
-  rm_observation: false      # also feed the RM state one-hot to the Q network (not in the paper's setup)
+  rm_observation: true       # also feed the RM state one-hot to the Q network: the shaped reward depends on the RM
+                             # state, which the position alone does not give (false: the paper's setup)
 
 eval:
   interval: 1000             # frames between evaluations

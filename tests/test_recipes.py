@@ -129,3 +129,28 @@ def test_ppo_ant_paper_shaping_and_tag_smoke(tmp_path):
     assert "γ_R = 0.9" in result.stdout  # paper: the source's discount
     rows = (tmp_path / "SparseAnt-ppo-nrt-reward-paper-s0" / "results.jsonl").read_text().splitlines()
     assert json.loads(rows[0])["variant"] == "ppo-nrt-reward/paper"
+
+
+def test_summarize_results_reports_first_success_and_later_drops(tmp_path):
+    def row(frames, success, seed=0, variant="dqn"):
+        return {"task": "NChain-9", "variant": variant, "seed": seed, "frames": frames,
+                "eval_success_rate": success, "eval_return": success * 0.9}
+
+    rows = [row(1000, 0.0), row(2000, 0.6), row(3000, 0.9), row(4000, 0.2), row(5000, 1.0),
+            row(1000, 0.0, seed=1), row(2000, 0.0, seed=1), row(1000, 1.0, variant="other")]
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(rows), encoding="utf-8")
+    out = subprocess.run(
+        [sys.executable, str(RECIPES / "summarize_results.py"), "--results", str(path), "--task", "NChain-9", "--variant", "dqn"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[2] == "| dqn | 0 | 5,000 | 2,000 | 3,000 | 0.2 | 0.67 | 1.0 | 0.9 |"
+    assert lines[3] == "| dqn | 1 | 2,000 | never | never | — | — | 0.0 | 0 |"
+    assert len(lines) == 4  # the other variant is left out
+    missing = subprocess.run(
+        [sys.executable, str(RECIPES / "summarize_results.py"), "--results", str(path), "--task", "Nope"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert missing.returncode != 0 and "no rows for task 'Nope'" in missing.stderr

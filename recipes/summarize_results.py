@@ -1,0 +1,73 @@
+"""Markdown table of runs in ``docs/results/results.json``: frames to first reach a success level, and after.
+
+One line per (task, variant, seed): the last frame count, the first evaluation at ≥ 0.5 and ≥ 0.8
+success, the lowest success after the first ≥ 0.8, the share of later evaluations ≥ 0.5, and the
+final success and return — the figures the tables of ``docs/results/README.md`` quote.
+
+Run::
+
+    python recipes/summarize_results.py --task NChain-9
+    python recipes/summarize_results.py --task SparseHalfCheetah --variant ppo-nrt-reward ppo
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from plot_results import read_rows  # noqa: E402
+
+DEFAULT = Path(__file__).resolve().parent.parent / "docs" / "results" / "results.json"
+HEADER = (
+    "| variant | seed | frames | first ≥ 0.5 | first ≥ 0.8 | lowest after first ≥ 0.8 | later evaluations ≥ 0.5 "
+    "| final success | final return |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+)
+
+
+def first_at(rows: list[dict], level: float) -> int | None:
+    """Index of the first row with success ≥ ``level``."""
+    return next((i for i, r in enumerate(rows) if r["eval_success_rate"] >= level), None)
+
+
+def line(variant: str, seed: int, rows: list[dict]) -> str:
+    """The table line of one run (rows sorted by frames)."""
+    half, high = first_at(rows, 0.5), first_at(rows, 0.8)
+    later = rows[half + 1 :] if half is not None else []
+    share = f"{sum(r['eval_success_rate'] >= 0.5 for r in later) / len(later):.2f}" if later else "—"
+    lowest = f"{min(r['eval_success_rate'] for r in rows[high:]):.1f}" if high is not None else "—"
+    cells = [
+        variant,
+        str(seed),
+        f"{rows[-1]['frames']:,}",
+        f"{rows[half]['frames']:,}" if half is not None else "never",
+        f"{rows[high]['frames']:,}" if high is not None else "never",
+        lowest,
+        share,
+        f"{rows[-1]['eval_success_rate']:.1f}",
+        f"{rows[-1]['eval_return']:.3g}",
+    ]
+    return "| " + " | ".join(cells) + " |"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--results", type=Path, default=DEFAULT)
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--variant", nargs="*", default=None, help="only these variants (default: all of the task)")
+    args = parser.parse_args()
+    runs: dict[tuple[str, int], list[dict]] = defaultdict(list)
+    for r in read_rows([args.results]):
+        if r["task"] == args.task and (args.variant is None or r["variant"] in args.variant):
+            runs[(r["variant"], r["seed"])].append(r)
+    if not runs:
+        raise SystemExit(f"no rows for task {args.task!r} (variants {args.variant!r}) in {args.results}")
+    print(HEADER)
+    for (variant, seed), rows in sorted(runs.items()):
+        print(line(variant, seed, sorted(rows, key=lambda r: r["frames"])))
+
+
+if __name__ == "__main__":
+    main()
