@@ -61,7 +61,7 @@ class ScalarLabeler:
             members = self._groups[g][1]
             values = torch.tensor([v for _, v, _ in members], dtype=torch.float64)
             rounded = (values.to(dtype) if dtype.is_floating_point else values).tolist()
-            out = [(op, v, bit) for (op, _, bit), v in zip(members, rounded)]
+            out = [(op, v, bit) for (op, _, bit), v in zip(members, rounded, strict=True)]
             self._rounded[(g, dtype)] = out
         return out
 
@@ -169,8 +169,8 @@ class ScalarStack:
             if k.forward is not None and self.forward[t]:
                 delta += self.forward[t] * float(next_tensordict.get(k.forward))
             if self.shaping[t]:
-                terminated = ended or (self.zero_on_termination and bool(require(next_tensordict, k.terminated, k.owner)))
-                after = 0.0 if (terminated and self.zero_on_termination) else self.potentials[u_next]
+                zero = self.zero_on_termination and (ended or bool(require(next_tensordict, k.terminated, k.owner)))
+                after = 0.0 if zero else self.potentials[u_next]
                 delta += self.gamma * after - self.potentials[u]
             if not k.add_env_reward:
                 value = torch.full_like(reward, delta)
