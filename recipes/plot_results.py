@@ -42,7 +42,7 @@ def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> 
 
     rows = read_rows(paths)
     tasks = sorted({r["task"] for r in rows})
-    fig, axes = plt.subplots(max(len(tasks), 1), 2, figsize=(11, 3.6 * max(len(tasks), 1)), squeeze=False)
+    fig, axes = plt.subplots(max(len(tasks), 1), 2, figsize=(15, 3.6 * max(len(tasks), 1)), squeeze=False)
     for (ax_s, ax_r), task in zip(axes, tasks):
         by_variant: dict[str, dict[int, dict[int, dict]]] = defaultdict(lambda: defaultdict(dict))
         for r in rows:
@@ -57,7 +57,7 @@ def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> 
                 ax.fill_between(frames, [min(v) for v in values], [max(v) for v in values], alpha=0.2)
         ax_s.set(title=f"{task}: evaluation success rate", xlabel="frames", ylim=(-0.05, 1.05))
         ax_r.set(title=f"{task}: evaluation return", xlabel="frames")
-        ax_s.legend(fontsize=8)
+        ax_r.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))  # beside the curves, not over them
     if title:
         fig.suptitle(title)
     fig.tight_layout()
