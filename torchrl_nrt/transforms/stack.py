@@ -145,12 +145,11 @@ class RewardMachineStack(Compose):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         fast = self._fast
-        if fast is not None:
-            u = require(tensordict, fast.keys.state, fast.keys.owner, "; was the env reset?")
-            if u.ndim == 0 and u.is_cpu:
-                return fast.step(int(u), next_tensordict)
+        state_key = fast.keys.state if fast is not None else self.tracker.state_key
+        u = require(tensordict, state_key, type(self).__name__, "; was the env reset?")
+        if fast is not None and u.ndim == 0 and u.is_cpu:
+            return fast.step(int(u), next_tensordict)
         tracker, compiled = self.tracker, self.tracker.compiled
-        u = require(tensordict, tracker.state_key, type(self).__name__, "; was the env reset?")
         labels = self.labeler.label(tensordict, next_tensordict)
         u_next, transition = compiled.step(u, labels)
         next_tensordict.set(tracker.state_key, u_next)
