@@ -25,7 +25,7 @@ from tensordict.utils import NestedKey
 from torchrl_nrt.rm.compiled import CompiledRewardMachine, all_assignments
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms._common import require
-from torchrl_nrt.transforms.conditions import _OPS, Compare, Condition, read_entry
+from torchrl_nrt.transforms.conditions import _OPS, Compare, Condition, comparable_dtype, read_entry
 
 __all__ = ["ScalarLabeler", "ScalarStack", "StackKeys"]
 
@@ -60,7 +60,7 @@ class ScalarLabeler:
         if out is None:
             members = self._groups[g][1]
             values = torch.tensor([v for _, v, _ in members], dtype=torch.float64)
-            rounded = (values.to(dtype) if dtype.is_floating_point else values).tolist()
+            rounded = values.to(comparable_dtype(dtype)).tolist()
             out = [(op, v, bit) for (op, _, bit), v in zip(members, rounded, strict=True)]
             self._rounded[(g, dtype)] = out
         return out

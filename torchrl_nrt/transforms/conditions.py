@@ -36,7 +36,10 @@ from tensordict.utils import NestedKey
 from torchrl_nrt.errors import LabelError, NRTError
 from torchrl_nrt.transforms._common import require
 
-__all__ = ["AllOf", "AnyOf", "Compare", "Condition", "NotOf", "compare", "condition_from_dict", "read_entry"]
+__all__ = [
+    "AllOf", "AnyOf", "Compare", "Condition", "NotOf",
+    "comparable", "comparable_dtype", "compare", "condition_from_dict", "read_entry",
+]
 
 _OPS: dict[str, Callable[[torch.Tensor, float], torch.Tensor]] = {
     "<": operator.lt,
@@ -70,6 +73,20 @@ def read_entry(tensordict: TensorDictBase, key: NestedKey, index: int | None) ->
             f"entry {key!r} has shape {tuple(x.shape)!r}, expected {tuple(batch)!r} (or give an 'index' into its last dim)"
         )
     return x
+
+
+def comparable_dtype(dtype: torch.dtype) -> torch.dtype:
+    """The dtype an entry of ``dtype`` is compared in: floating dtypes as they are, integer and bool in float64.
+
+    So ``2 < 2.5`` holds for an int64 entry, and a float32 entry meets thresholds rounded to float32
+    (as PyTorch compares it with a Python float).
+    """
+    return dtype if dtype.is_floating_point else torch.float64
+
+
+def comparable(x: torch.Tensor) -> torch.Tensor:
+    """``x`` in :func:`comparable_dtype` (``x`` itself when it is floating)."""
+    return x.to(comparable_dtype(x.dtype))
 
 
 def compare(x: torch.Tensor, op: str, threshold: torch.Tensor | float) -> torch.Tensor:
@@ -106,8 +123,7 @@ class Compare:
 
     def evaluate(self, tensordict: TensorDictBase) -> torch.Tensor:
         """Bool tensor of ``tensordict.batch_size`` (integer and bool entries compared in float64)."""
-        x = read_entry(tensordict, self.key, self.index)
-        return _OPS[self.op](x if x.is_floating_point() else x.to(torch.float64), self.value)
+        return _OPS[self.op](comparable(read_entry(tensordict, self.key, self.index)), self.value)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form."""

@@ -30,7 +30,7 @@ from torchrl.envs import Transform
 
 from torchrl_nrt.errors import LabelError, MissingEntryError, NRTError, UnknownPropositionError
 from torchrl_nrt.rm.machine import RewardMachine
-from torchrl_nrt.transforms.conditions import Compare, Condition, compare, condition_from_dict, read_entry
+from torchrl_nrt.transforms.conditions import Compare, Condition, comparable, compare, condition_from_dict, read_entry
 from torchrl_nrt.transforms.keys import RM_LABELS_KEY
 
 __all__ = ["LabelFunction", "LabelingTransform"]
@@ -45,17 +45,6 @@ def _propositions(rm_or_props: RewardMachine | Sequence[str]) -> tuple[str, ...]
     if isinstance(rm_or_props, str):
         raise NRTError(f"propositions must be a sequence of names, got the string {rm_or_props!r}")
     return tuple(rm_or_props)
-
-
-def _comparable(x: torch.Tensor, thresholds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """``x`` and the float64 ``thresholds`` in one dtype, compared as ``x <op> float(value)`` would be.
-
-    A floating entry keeps its dtype (the thresholds are rounded to it, as PyTorch does with a Python
-    float); an integer or bool entry is compared in float64, so ``2 < 2.5`` holds.
-    """
-    if x.is_floating_point():
-        return x, thresholds.to(x.dtype)
-    return x.to(torch.float64), thresholds
 
 
 class LabelingTransform(Transform):
@@ -134,9 +123,8 @@ class LabelingTransform(Transform):
                 parts.append(self.conditions[step].evaluate(tensordict).unsqueeze(-1))  # type: ignore[index]
             else:
                 key, index, op, buffer = step
-                x = read_entry(tensordict, key, index)
-                x, thresholds = _comparable(x.unsqueeze(-1), getattr(self, buffer))
-                parts.append(compare(x, op, thresholds))
+                x = comparable(read_entry(tensordict, key, index)).unsqueeze(-1)
+                parts.append(compare(x, op, getattr(self, buffer).to(x.dtype)))
         labels = parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
         return labels if self._identity_order else labels[..., self._order]
 
