@@ -14,9 +14,11 @@ at 0.83 m on average (4.48 m at most) for HalfCheetah, 1.51 m at most for Ant an
 with the paper's A.3 positions (2, 4, 6, 8; ``checkpoints=(2, 4, 6, 8)``) one PPO seed in three
 never crossed the first checkpoint and learned to stand still, with 1, 3, 5, 7 all three reached
 ≥ 0.8 deterministic success within 260k frames (``docs/shaping_study.md``). The paper's 2 m spacing
-gives Ant and Hopper no label at all while exploring; their defaults halve (Ant: 1, 2, 3, 4; goal
-5) and quarter (Hopper: 0.5, 1, 1.5, 2; goal 2.5) it (not validated by training runs). The DMC
-cheetah keeps A.3's positions (not measured). Every position is an option.
+gives Ant and Hopper no label at all while exploring; Ant's default halves it (1, 2, 3, 4; goal 5).
+Hopper's first checkpoint sits inside random reach (0.15, 0.5, 1, 1.75; goal 2.5): with 0.5, 1,
+1.5, 2 PPO-NRT never passed x = 0.5 in 300k frames, with 0.15 first it reached 1.0 deterministic
+success at 154k frames (seed 0). The DMC cheetah keeps A.3's positions (not measured). Every
+position is an option.
 
 Examples:
     >>> from torchrl_nrt.envs import make_env
@@ -51,7 +53,7 @@ CHECKPOINT_PROPOSITIONS = ("c", "e", "f", "g", "a")
 #: name -> (simulator id, default checkpoints, default goal)
 DEFAULTS: dict[str, tuple[str, tuple[float, ...], float]] = {
     "SparseHalfCheetah": ("HalfCheetah-v5", (1.0, 3.0, 5.0, 7.0), 10.0),  # A.3: (2, 4, 6, 8); see above
-    "SparseHopper": ("Hopper-v5", (0.5, 1.0, 1.5, 2.0), 2.5),
+    "SparseHopper": ("Hopper-v5", (0.15, 0.5, 1.0, 1.75), 2.5),
     "SparseAnt": ("Ant-v5", (1.0, 2.0, 3.0, 4.0), 5.0),
     "SparseCheetahDMC": ("cheetah", (2.0, 4.0, 6.0, 8.0), 10.0),
 }
