@@ -75,8 +75,11 @@ def train_ppo(
 
     # ---------------------------------------------------------------- training loop
     num_batches = cfg.collector.frames_per_batch // cfg.loss.mini_batch_size
-    total_updates = (remaining // cfg.collector.frames_per_batch) * cfg.loss.ppo_epochs * num_batches
-    updates, next_eval, next_ckpt = 0, frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
+    updates_per_batch = cfg.loss.ppo_epochs * num_batches
+    # the learning rate anneals over the whole run: a resumed run goes on from where its schedule was
+    total_updates = (cfg.collector.total_frames // cfg.collector.frames_per_batch) * updates_per_batch
+    updates = (frames // cfg.collector.frames_per_batch) * updates_per_batch
+    next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
     visited = torch.zeros(num_states, dtype=torch.bool)
     bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=2.0)
     start = time.time()

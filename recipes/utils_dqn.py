@@ -7,8 +7,6 @@ the per-batch metrics and the results file come from ``utils_ppo.py``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -18,9 +16,8 @@ from torchrl.modules import MLP, QValueActor
 from utils_common import Config
 from utils_ppo import target_machine
 
-from torchrl_nrt.envs import attach_machine, make_env
+from torchrl_nrt.envs import make_stacked_env
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.transforms import RewardMachineReward, RewardMachineStateObservation
 
 DQN_VARIANTS = ("dqn", "dqn-nrt-reward")
 
@@ -40,17 +37,19 @@ def policy_key(cfg: Config) -> str:
 
 def make_nchain_env(cfg: Config, table: RewardTable | None, num_envs: int) -> TransformedEnv:
     """The batched NChain target with the RM state, optionally its one-hot, the translated reward and the return."""
-    rm, conditions = target_machine(cfg)
-    if conditions is None:
-        env = make_env(cfg.env.name, batch_size=[num_envs], max_steps=cfg.env.max_steps)
-    else:  # a machine written by `nrt generate` replaces the shipped one
-        base = make_env(cfg.env.name, rm_transforms=False, batch_size=[num_envs], max_steps=cfg.env.max_steps)
-        env = attach_machine(base, rm, conditions)
+    rm, conditions = target_machine(cfg)  # conditions: None for the shipped machine, else `nrt generate`'s
+    machine = {} if conditions is None else {"rm": rm, "conditions": conditions}
+    # labels, RM state, "shaped_reward" = reward + δ (Eq. 3) and the one-hot state, in one transform
+    env = make_stacked_env(
+        cfg.env.name,
+        table,
+        one_hot=cfg.model.rm_observation,
+        batch_size=[num_envs],
+        max_steps=cfg.env.max_steps,
+        **machine,
+    )
     if cfg.model.rm_observation:
-        env.append_transform(RewardMachineStateObservation(rm))
         env.append_transform(CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False))
-    if table is not None:
-        env.append_transform(RewardMachineReward(table))  # "shaped_reward" = reward + δ (Eq. 3)
     env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
     return env
 

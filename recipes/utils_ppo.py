@@ -6,8 +6,6 @@ Kept small on purpose: `ppo_ant.py` reads top to bottom and calls these.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -26,7 +24,7 @@ from torchrl.envs import (
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from utils_common import Config
 
-from torchrl_nrt.envs import attach_machine, load_rm, load_source, make_env
+from torchrl_nrt.envs import load_rm, load_source, make_env, make_stacked_env
 from torchrl_nrt.generation import load_generated
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
@@ -34,7 +32,6 @@ from torchrl_nrt.translation import match
 from torchrl_nrt.translation.artifact import SourceArtifact
 from torchrl_nrt.translation.matching import state_kinds
 from torchrl_nrt.translation.translate import translate
-from torchrl_nrt.transforms import RewardMachineReward, RewardMachineStateObservation
 
 VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
 
@@ -101,22 +98,19 @@ def env_options(cfg: Config) -> dict[str, Any]:
 def make_target_env(
     cfg: Config, table: RewardTable | None, obs_stats: tuple[torch.Tensor, torch.Tensor] | None, seed: int
 ) -> TransformedEnv:
-    """The target env with the variant's transforms: normalised observation, RM observation, translated reward."""
-    rm, conditions = target_machine(cfg)
-    if conditions is None:
-        env = make_env(cfg.env.name, seed=seed, **env_options(cfg))
-    else:  # a machine written by `nrt generate` replaces the shipped one
-        env = attach_machine(make_env(cfg.env.name, seed=seed, rm_transforms=False, **env_options(cfg)), rm, conditions)
+    """The target env with the variant's transforms: the fused RM stack, normalised observation, RM observation."""
+    rm, conditions = target_machine(cfg)  # conditions: None for the shipped machine, else `nrt generate`'s
+    one_hot = uses_rm_observation(cfg.variant)
+    machine = {} if conditions is None else {"rm": rm, "conditions": conditions}
+    # labels, RM state, "shaped_reward" = reward + δ (Eq. 3) and the one-hot state, in one transform
+    env = make_stacked_env(cfg.env.name, table, one_hot=one_hot, seed=seed, **machine, **env_options(cfg))
     env.append_transform(DoubleToFloat(in_keys=["observation"]))
     norm = ObservationNorm(in_keys=["observation"], standard_normal=True)
     env.append_transform(norm)
     if obs_stats is not None:
         norm.loc, norm.scale = obs_stats[0].clone(), obs_stats[1].clone()
-    if uses_rm_observation(cfg.variant):
-        env.append_transform(RewardMachineStateObservation(rm))
+    if one_hot:
         env.append_transform(CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False))
-    if table is not None:
-        env.append_transform(RewardMachineReward(table))  # "shaped_reward" = reward + δ (Eq. 3)
     env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
     env.append_transform(StepCounter())
     return env

@@ -8,14 +8,13 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Composite
-from torchrl.envs import CatTensors, RewardSum, StepCounter, ToTensorImage, TransformedEnv
-from torchrl.modules import ConvNet, MLP, OneHotCategorical, ProbabilisticActor, ValueOperator
+from torchrl.envs import RewardSum, StepCounter, ToTensorImage, TransformedEnv
+from torchrl.modules import MLP, ConvNet, OneHotCategorical, ProbabilisticActor, ValueOperator
 from utils_common import Config
 from utils_ppo import target_machine, uses_rm_observation
 
-from torchrl_nrt.envs import attach_machine, make_env
+from torchrl_nrt.envs import make_stacked_env
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.transforms import RewardMachineReward, RewardMachineStateObservation
 
 VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward", "naive-shaping")
 
@@ -28,16 +27,12 @@ def make_sign_env(cfg: Config, table: RewardTable | None, seed: int) -> Transfor
         "obs_height": cfg.env.obs_height,
         "naive_shaping": cfg.variant == "naive-shaping",
     }
-    rm, conditions = target_machine(cfg)
-    if conditions is None:
-        env = make_env(cfg.env.name, seed=seed, **options)
-    else:  # a machine written by `nrt generate` replaces the shipped one
-        env = attach_machine(make_env(cfg.env.name, seed=seed, rm_transforms=False, **options), rm, conditions)
+    rm, conditions = target_machine(cfg)  # conditions: None for the shipped machine, else `nrt generate`'s
+    machine = {} if conditions is None else {"rm": rm, "conditions": conditions}
+    # labels, RM state, "shaped_reward" = reward + δ (Eq. 3) and the one-hot state, in one transform
+    one_hot = uses_rm_observation(cfg.variant)
+    env = make_stacked_env(cfg.env.name, table, one_hot=one_hot, seed=seed, **machine, **options)
     env.append_transform(ToTensorImage(in_keys=["pixels"]))  # uint8 [H, W, 3] -> float [3, H, W] in [0, 1]
-    if uses_rm_observation(cfg.variant):
-        env.append_transform(RewardMachineStateObservation(rm))
-    if table is not None:
-        env.append_transform(RewardMachineReward(table))  # "shaped_reward" = reward + δ (Eq. 3)
     env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
     env.append_transform(StepCounter())
     return env

@@ -1,9 +1,13 @@
 from __future__ import annotations
 
 import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
 
-from torchrl_nrt.envs import load_rm, machine_names
+from torchrl_nrt.envs import build, load_rm, machine_names, make_env, make_stacked_env
 from torchrl_nrt.errors import NRTError
+from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.transforms import RewardMachineReward, RewardMachineStateObservation
 
 from .conftest import load
 
@@ -17,3 +21,35 @@ def test_unknown_env_name():
     with pytest.raises(NRTError, match=r"no reward machine is shipped for 'Nope'; known: \['MiniworldSign', 'MiniworldSignWithTrap', 'NChain-5', 'NChain-9', 'NChain-F', 'SignWithTrap'"):
         load_rm("Nope")
     assert machine_names() == sorted(machine_names())
+
+
+def _rollout(env, steps: int = 80):
+    torch.manual_seed(0)
+    env.set_seed(0)
+    return env.rollout(steps, break_when_any_done=False)
+
+
+@pytest.mark.parametrize("batch_size", [(), (3,)])
+def test_make_stacked_env_equals_the_separate_transforms(batch_size):
+    rm = load_rm("NChain-9")
+    potentials = [float(u) for u in range(len(rm.states))]
+    table = RewardTable.potential_shaping(rm, potentials, gamma=0.9, keep_machine_rewards=True)
+    separate = make_env("NChain-9", batch_size=batch_size, max_steps=40)
+    separate.append_transform(RewardMachineReward(table))
+    separate.append_transform(RewardMachineStateObservation(rm))
+    stacked = make_stacked_env("NChain-9", table, one_hot=True, batch_size=batch_size, max_steps=40)
+    check_env_specs(stacked, break_when_any_done="both")
+    a, b = _rollout(separate), _rollout(stacked)
+    assert len(torch.unique(a["next", "rm_state"])) >= 2  # the walk really moves the machine
+    for key in ("rm_state", "rm_state_onehot", "shaped_reward", "reward", "terminated", "done", "observation"):
+        torch.testing.assert_close(b["next", key], a["next", key], rtol=0, atol=0)
+    assert "rm_labels" not in b["next"].keys() and "rm_transition" not in b["next"].keys()
+
+
+def test_make_stacked_env_takes_a_machine_and_its_conditions_together():
+    rm = load_rm("NChain-9")
+    with pytest.raises(NRTError, match=r"make_stacked_env\('NChain-9'\): give both rm and conditions or neither"):
+        make_stacked_env("NChain-9", rm=rm)
+    built = build("NChain-9")
+    env = make_stacked_env("NChain-9", rm=built.rm, conditions=built.conditions)
+    assert "rm_state_onehot" not in env.observation_spec.keys()

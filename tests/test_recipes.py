@@ -50,6 +50,27 @@ def test_ppo_ant_smoke(tmp_path, variant):
     assert (scalars / "eval" / "success_rate.csv").exists() and (scalars / "rm" / "coverage.csv").exists()
 
 
+def test_ppo_ant_resumes_the_learning_rate_schedule(tmp_path):
+    """A run resumed at 1024 of 2048 frames anneals the learning rate as the uninterrupted run would."""
+    args = [sys.executable, str(RECIPES / "ppo_ant.py"), "variant=ppo", *TINY, "optim.lr=0.001"]
+    first = subprocess.run([*args, f"logger.dir={tmp_path / 'a'}"], capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr[-3000:]
+    checkpoint = tmp_path / "a" / "SparseAnt-ppo-s0" / "checkpoint.pt"
+    resumed = subprocess.run(
+        [*args, "collector.total_frames=2048", f"checkpoint.resume={checkpoint}", f"logger.dir={tmp_path / 'b'}"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "at 1024 frames" in resumed.stdout
+    lr = (tmp_path / "b" / "SparseAnt-ppo-s0" / "SparseAnt-ppo-s0" / "scalars" / "train" / "lr.csv").read_text()
+    frames, values = zip(*(line.split(",") for line in lr.splitlines()), strict=True)
+    # 8 updates per batch (512 frames / 64 per minibatch, 1 epoch), 32 over the 2048 frames
+    assert [int(f) for f in frames] == [1536, 2048]
+    assert [round(float(v), 8) for v in values] == [0.001 * (1 - 24 / 32), 0.0]
+
+
 def test_train_source_writes_an_artifact(tmp_path):
     out = tmp_path / "nchain5.json"
     result = subprocess.run(

@@ -8,7 +8,7 @@ import warnings
 
 import pytest
 import torch
-from torchrl.envs import Compose, ParallelEnv, SerialEnv, StepCounter, TransformedEnv
+from torchrl.envs import Compose, ParallelEnv, RewardSum, SerialEnv, StepCounter, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 from torchrl.testing.mocking_classes import CountingBatchedEnv
 
@@ -121,6 +121,46 @@ def test_fused_batched_and_tensor_path_equal_the_compose_with_partial_resets(see
     expected, got = rollout_both(rm, props, table, *single, [], scalar=False)
     for key in ENTRIES:
         torch.testing.assert_close(got["next", key], expected["next", key], msg=key)
+
+
+@pytest.mark.parametrize("scalar", [True, False], ids=["scalar-path", "tensor-path"])
+def test_transforms_appended_or_inserted_into_the_stack_run_in_place(scalar):
+    # TransformedEnv(env, stack) makes the stack the env's Compose: append/insert_transform add to it
+    rm, props, table = machine_and_table(3, "zero")
+    gen = torch.Generator().manual_seed(7)
+    labels = torch.rand(120, len(props), generator=gen) < 0.3
+    scheduled = torch.rand(120, generator=gen) < 0.04
+    conditions = scripted_conditions(props)
+
+    def extras():
+        return RewardSum(in_keys=["reward"], out_keys=["env_return"]), RewardSum(in_keys=["shaped_reward"], out_keys=["shaped_return"])
+
+    first, last = extras()
+    expected_env = TransformedEnv(ScriptedLabelEnv(labels, scheduled), Compose(first, *E.rm_stack(rm, conditions, 4, table), last))
+    fused = RewardMachineStack(rm, conditions, table)
+    if not scalar:
+        fused._fast = None
+    env = TransformedEnv(ScriptedLabelEnv(labels, scheduled), fused)
+    first, last = extras()
+    env.append_transform(last)  # reads "shaped_reward": must run after the fused step
+    env.insert_transform(0, first)
+    assert env.transform is fused and len(fused) == 6
+    expected, got = (e.rollout(120, break_when_any_done=False) for e in (expected_env, env))
+    check_env_specs(env, break_when_any_done="both")
+    assert float(got["next", "shaped_return"].abs().sum()) > 0
+    for key in [*ENTRIES, "shaped_return", "env_return"]:
+        torch.testing.assert_close(got["next", key], expected["next", key], msg=key)
+
+
+def test_removing_a_stage_of_the_stack_is_an_error():
+    from torchrl_nrt.errors import NRTError
+
+    env = E.counting_env_with_fused_stack()
+    env.transform.pop()  # the one-hot stage
+    with pytest.raises(NRTError, match=r"RewardMachineStack: its own stages \['LabelingTransform', 'RewardMachineTransform', "
+                       r"'RewardMachineReward', 'RewardMachineStateObservation'\] must stay together and in order, got "
+                       r"\['LabelingTransform', 'RewardMachineTransform', 'RewardMachineReward'\]"):
+        env.rollout(3)
 
 
 def test_a_table_for_another_machine_is_refused():

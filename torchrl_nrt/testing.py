@@ -62,6 +62,8 @@ class ScriptedLabelEnv(EnvBase):
         self.observation_spec = obs
         self.action_spec = Categorical(2, shape=self.batch_size)
         self.reward_spec = Unbounded((*self.batch_size, 1), dtype=torch.float32)
+        flag = Categorical(2, (*self.batch_size, 1), dtype=torch.bool)
+        self.full_done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=self.batch_size)
 
     def _obs(self, t: int) -> TensorDict:
         row = self.labels[t % len(self.labels)]

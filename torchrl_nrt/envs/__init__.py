@@ -1,7 +1,8 @@
 """The paper's environments, each with its reward machine (package data) and labeler.
 
 ``make_env(name, **options)`` returns a TorchRL env with its labeler and RM state tracking attached
-(``rm_transforms=False`` leaves them off); ``load_rm(name)`` returns the shipped machine;
+(``rm_transforms=False`` leaves them off); ``make_stacked_env(name, table)`` the same with the
+whole stack fused into one transform; ``load_rm(name)`` returns the shipped machine;
 ``list_envs()`` the names.
 
 Examples:
@@ -15,17 +16,29 @@ Examples:
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING
 from importlib import resources
+from typing import TYPE_CHECKING
 
-from torchrl_nrt.envs.registry import Built, attach_machine, list_envs, make_env, register
+from torchrl_nrt.envs.registry import Built, attach_machine, build, list_envs, make_env, make_stacked_env, register
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
 
 if TYPE_CHECKING:
     from torchrl_nrt.translation.artifact import SourceArtifact
 
-__all__ = ["Built", "attach_machine", "list_envs", "load_rm", "load_source", "machine_names", "make_env", "register", "source_names"]
+__all__ = [
+    "Built",
+    "attach_machine",
+    "build",
+    "list_envs",
+    "load_rm",
+    "load_source",
+    "machine_names",
+    "make_env",
+    "make_stacked_env",
+    "register",
+    "source_names",
+]
 
 # env name -> machine file in torchrl_nrt/envs/machines
 _MACHINES = {

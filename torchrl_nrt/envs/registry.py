@@ -5,7 +5,9 @@ options as keyword arguments and returns a :class:`Built`: the base TorchRL env 
 transforms the task itself needs, such as a step limit or a reward change), the machine the env
 pairs with, and the labeler conditions for that machine (see
 :mod:`torchrl_nrt.transforms.conditions`). :func:`make_env` then appends the labeler and the RM
-state transform, unless asked not to.
+state transform, unless asked not to; :func:`make_stacked_env` appends the whole stack (labels,
+RM state, optionally the RM reward and the one-hot state) as one fused
+:class:`~torchrl_nrt.transforms.RewardMachineStack`, which writes fewer entries and steps faster.
 
 Examples:
     >>> sorted(name for name in list_envs() if name.startswith("Sparse"))[:1]
@@ -23,9 +25,10 @@ from torchrl.envs import Compose, EnvBase, TransformedEnv
 
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
-from torchrl_nrt.transforms import LabelingTransform, RewardMachineTransform
+from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.transforms import LabelingTransform, RewardMachineStack, RewardMachineTransform
 
-__all__ = ["Built", "attach_machine", "list_envs", "make_env", "register"]
+__all__ = ["Built", "attach_machine", "build", "list_envs", "make_env", "make_stacked_env", "register"]
 
 
 @dataclass(frozen=True)
@@ -120,3 +123,50 @@ def attach_machine(
             env.append_transform(t)
         return env
     return TransformedEnv(env, Compose(*stack))
+
+
+def make_stacked_env(
+    name: str,
+    table: RewardTable | None = None,
+    *,
+    rm: RewardMachine | None = None,
+    conditions: Mapping[str, Any] | None = None,
+    one_hot: bool = False,
+    **options: Any,
+) -> TransformedEnv:
+    """The TorchRL env ``name`` with one fused :class:`~torchrl_nrt.transforms.RewardMachineStack`.
+
+    The entries equal those of :func:`make_env` followed by
+    :class:`~torchrl_nrt.transforms.RewardMachineReward` (when ``table`` is given) and
+    :class:`~torchrl_nrt.transforms.RewardMachineStateObservation` (when ``one_hot``), less the
+    labels and transition entries, which the stack keeps to itself.
+
+    Args:
+        name: one of :func:`list_envs`.
+        table: the RM reward table (``None``: no RM reward stage).
+        rm: a machine replacing the shipped one (with ``conditions``), e.g. one written by
+            ``nrt generate``.
+        conditions: the labeler conditions of ``rm`` (with ``rm``).
+        one_hot: also write the one-hot RM state (``"rm_state_onehot"``).
+        **options: the env's own options (see each builder's docstring).
+
+    Raises:
+        NRTError: an unknown name or option, or only one of ``rm`` and ``conditions``.
+
+    Examples:
+        >>> from torchrl_nrt.rm.reward_table import RewardTable
+        >>> from torchrl_nrt.envs import load_rm
+        >>> env = make_stacked_env("NChain-5", RewardTable.from_machine(load_rm("NChain-5")), one_hot=True)
+        >>> sorted(k for k in env.observation_spec.keys() if k.startswith("rm_"))
+        ['rm_state', 'rm_state_onehot']
+    """
+    if (rm is None) != (conditions is None):
+        raise NRTError(f"make_stacked_env({name!r}): give both rm and conditions or neither")
+    built = build(name, **options)
+    if rm is None or conditions is None:
+        rm, conditions = built.rm, built.conditions
+    stack = RewardMachineStack(rm, conditions, table, one_hot=one_hot)
+    if isinstance(built.env, TransformedEnv):
+        built.env.append_transform(stack)
+        return built.env
+    return TransformedEnv(built.env, stack)

@@ -11,6 +11,11 @@ entry a transform writes is also copied by ``step_mdp`` and stacked by ``rollout
 runs on Python copies of the tables (:mod:`torchrl_nrt.transforms._scalar`): one tensor op per
 entry instead of one per stage and term.
 
+``TransformedEnv(env, stack)`` makes the stack the env's top-level ``Compose``, so a later
+``env.append_transform(t)`` (or ``insert_transform``) adds ``t`` to the stack itself: such added
+transforms run in their place before or after the fused step, as in any ``Compose``; changing the
+stack's own four stages is an error.
+
 Examples:
     >>> import torch
     >>> from torchrl.envs import TransformedEnv
@@ -39,6 +44,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite
 from torchrl.envs import Compose
 
+from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms._common import require
@@ -114,6 +120,7 @@ class RewardMachineStack(Compose):
             parts.append(observer)
         super().__init__(*parts)
         self.labeler, self.tracker, self.rewarder, self.observer = labeler, tracker, rewarder, observer
+        self._own = len(parts)
         self._dropped = [k for k, keep in ((labels_key, write_labels), (transition_key, write_transition)) if not keep]
         assert not any(stage.in_keys_inv for stage in parts), "_inv_call below skips the inverse pass"
         self._fast = self._fast_path(labeler, table, write_labels, write_transition)
@@ -143,7 +150,31 @@ class RewardMachineStack(Compose):
         )
         return ScalarStack(compiled, table, ScalarLabeler(conditions), keys, observer.eye if observer is not None else None)
 
+    def _added(self) -> tuple[list[Any], list[Any]]:
+        """The transforms added before and after the stack's own stages (``append``/``insert``)."""
+        stages = list(self.transforms)
+        own = [t for t in (self.labeler, self.tracker, self.rewarder, self.observer) if t is not None]
+        start = next((i for i, t in enumerate(stages) if t is own[0]), None)
+        if start is None or len(stages) < start + len(own) or any(a is not b for a, b in zip(stages[start:], own)):
+            names = [type(t).__name__ for t in stages]
+            raise NRTError(
+                f"{type(self).__name__}: its own stages {[type(t).__name__ for t in own]!r} must stay together and "
+                f"in order, got {names!r}; build a new stack instead of removing or replacing its stages"
+            )
+        return stages[:start], stages[start + len(own) :]
+
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        if len(self.transforms) != self._own:  # transforms were added to the stack (e.g. env.append_transform)
+            before, after = self._added()
+            for t in before:
+                next_tensordict = t._step(tensordict, next_tensordict)
+            next_tensordict = self._fused_step(tensordict, next_tensordict)
+            for t in after:
+                next_tensordict = t._step(tensordict, next_tensordict)
+            return next_tensordict
+        return self._fused_step(tensordict, next_tensordict)
+
+    def _fused_step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         fast = self._fast
         state_key = fast.keys.state if fast is not None else self.tracker.state_key
         u = require(tensordict, state_key, type(self).__name__, "; was the env reset?")
@@ -169,19 +200,30 @@ class RewardMachineStack(Compose):
             next_tensordict.set(self.observer.out_keys[0], self.observer.eye[u_next])
         return next_tensordict
 
+    # TorchRL calls the four methods below on every step. The stack's own stages need none of them,
+    # so they are skipped unless transforms were added to the stack.
+
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
-        return tensordict  # no stage transforms the env's inputs (checked at construction)
+        if len(self.transforms) != self._own:
+            return super()._inv_call(tensordict)
+        return tensordict  # no own stage transforms the env's inputs (checked at construction)
 
     def _post_step_mdp_hooks(
         self, tensordict: TensorDictBase, tensordict_: TensorDictBase
     ) -> tuple[TensorDictBase, TensorDictBase]:
-        return tensordict, tensordict_  # no stage has a post-step hook (run after every step otherwise)
+        if len(self.transforms) != self._own:
+            return super()._post_step_mdp_hooks(tensordict, tensordict_)
+        return tensordict, tensordict_
 
     def transform_env_batch_size(self, batch_size: torch.Size) -> torch.Size:
-        return batch_size  # read on every ``env.batch_size``; no stage changes it
+        if len(self.transforms) != self._own:
+            return super().transform_env_batch_size(batch_size)
+        return batch_size
 
     def transform_env_device(self, device: torch.device) -> torch.device:
-        return device  # no stage changes it
+        if len(self.transforms) != self._own:
+            return super().transform_env_device(device)
+        return device
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         tensordict_reset = super()._reset(tensordict, tensordict_reset)
