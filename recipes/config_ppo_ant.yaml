@@ -54,6 +54,7 @@ model:
 eval:
   interval: 51200            # frames between evaluations
   episodes: 3                # deterministic evaluation episodes each time
+  sampled_episodes: 0        # >0: also that many episodes with actions sampled from the policy (eval/sampled_*)
 
 logger:
   backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)

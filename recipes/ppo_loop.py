@@ -19,7 +19,7 @@ from torchrl.objectives.value import GAE
 
 from plot_results import plot_runs
 from utils_common import Config, append_result, load_checkpoint, make_collector, make_logger, result_row, results_file, save_checkpoint
-from utils_ppo import evaluate, train_metrics
+from utils_ppo import evaluation, train_metrics
 
 
 def train_ppo(
@@ -110,7 +110,7 @@ def train_ppo(
         metrics["time/fps"] = (frames - bar.initial) / max(time.time() - start, 1e-6)
         metrics["rm/coverage"] = float(visited.float().mean())
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
-            metrics.update(evaluate(eval_env, actor, cfg.eval.episodes, accepting))
+            metrics.update(evaluation(cfg, eval_env, actor, accepting))
             append_result(results, result_row(cfg, frames, metrics))
             next_eval += cfg.eval.interval
         if frames >= next_ckpt:
@@ -125,7 +125,7 @@ def train_ppo(
     collector.shutdown()
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, plot
-    final = evaluate(eval_env, actor, cfg.eval.episodes, accepting)
+    final = evaluation(cfg, eval_env, actor, accepting)
     append_result(results, result_row(cfg, frames, final))
     save_checkpoint(run_dir, {"loss": loss_module, "optim": optim}, frames)
     picture = plot_runs([results], run_dir / "learning_curve.png", title=exp_name)

@@ -30,7 +30,7 @@ from utils_common import load_config, make_run_dir  # noqa: E402
 from utils_dqn import uses_translation  # noqa: E402
 from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
     accepting_indices,
-    evaluate,
+    evaluation,
     make_target_env,
     maybe_translate,
     observation_stats,
@@ -104,7 +104,7 @@ def main(argv: list[str]) -> None:
         state,
         buffer,
         update,
-        lambda: evaluate(eval_env, actor, cfg.eval.episodes, accepting),
+        lambda: evaluation(cfg, eval_env, actor, accepting),
         accepting=accepting,
         num_states=num_states,
         shaped=table is not None,

@@ -165,16 +165,39 @@ def accepting_indices(cfg: Config) -> list[int]:
     return [rm.state_index(s) for s, kind in state_kinds(rm).items() if kind == "accepting"]
 
 
-def evaluate(env: TransformedEnv, actor: ProbabilisticActor, episodes: int, accepting: list[int]) -> dict[str, float]:
-    """Deterministic episodes: success rate (accepting RM state reached) and the true task return."""
-    successes, returns = [], []
-    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+def evaluate(
+    env: TransformedEnv, actor: ProbabilisticActor, episodes: int, accepting: list[int], *, sampled: bool = False
+) -> dict[str, float]:
+    """Evaluation episodes: success rate (accepting RM state reached), true task return, mean final RM state.
+
+    Deterministic (the policy's mode) by default: ``eval/success_rate``, ``eval/return``,
+    ``eval/final_rm_state``. With ``sampled`` the actions are drawn from the policy instead
+    (``eval/sampled_...``); a gap between the two shows a policy that reaches the goal only with
+    its exploration noise.
+    """
+    successes, returns, finals = [], [], []
+    mode = ExplorationType.RANDOM if sampled else ExplorationType.DETERMINISTIC
+    with set_exploration_type(mode), torch.no_grad():
         for _ in range(episodes):
             data = env.rollout(10_000, actor, break_when_any_done=True)
             final = int(data["next", "rm_state"][-1])
             successes.append(float(final in accepting))
             returns.append(float(data["next", "reward"].sum()))
-    return {"eval/success_rate": sum(successes) / episodes, "eval/return": sum(returns) / episodes}
+            finals.append(float(final))
+    prefix = "eval/sampled_" if sampled else "eval/"
+    return {
+        f"{prefix}success_rate": sum(successes) / episodes,
+        f"{prefix}return": sum(returns) / episodes,
+        f"{prefix}final_rm_state": sum(finals) / episodes,
+    }
+
+
+def evaluation(cfg: Config, env: TransformedEnv, actor: ProbabilisticActor, accepting: list[int]) -> dict[str, float]:
+    """``eval.episodes`` deterministic episodes, and ``eval.sampled_episodes`` sampled ones when > 0."""
+    metrics = evaluate(env, actor, cfg.eval.episodes, accepting)
+    if cfg.eval.sampled_episodes:
+        metrics.update(evaluate(env, actor, cfg.eval.sampled_episodes, accepting, sampled=True))
+    return metrics
 
 
 def train_metrics(data: Any, num_states: int, accepting: list[int], shaped: bool) -> dict[str, float]:

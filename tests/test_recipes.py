@@ -35,7 +35,7 @@ TINY = [
 @pytest.mark.parametrize("variant", ["ppo", "ppo-nrt-rm-reward"])
 def test_ppo_ant_smoke(tmp_path, variant):
     result = subprocess.run(
-        [sys.executable, str(RECIPES / "ppo_ant.py"), f"variant={variant}", f"logger.dir={tmp_path}", *TINY],
+        [sys.executable, str(RECIPES / "ppo_ant.py"), f"variant={variant}", f"logger.dir={tmp_path}", *TINY, "eval.sampled_episodes=1"],
         capture_output=True,
         text=True,
         timeout=600,
@@ -48,6 +48,8 @@ def test_ppo_ant_smoke(tmp_path, variant):
     assert (run / "checkpoint.pt").exists() and (run / "learning_curve.png").exists()
     scalars = run / f"SparseAnt-{variant}-s0" / "scalars"
     assert (scalars / "eval" / "success_rate.csv").exists() and (scalars / "rm" / "coverage.csv").exists()
+    for name in ("final_rm_state", "sampled_success_rate", "sampled_return", "sampled_final_rm_state"):
+        assert (scalars / "eval" / f"{name}.csv").exists(), name
 
 
 def test_ppo_ant_resumes_the_learning_rate_schedule(tmp_path):
