@@ -68,10 +68,16 @@ def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
         scale=nrt.scale,
         shaping=nrt.shaping,
         fraction=nrt.fraction,
+        failure=nrt.failure,
         agent_gamma=cfg.loss.gamma,
         source_gamma=artifact.gamma,
     )
-    facts = {"match": found.to_json(), "gamma_R": table.gamma, "potentials": table.potentials.tolist()}
+    facts = {
+        "match": found.to_json(),
+        "gamma_R": table.gamma,
+        "potentials": table.potentials.tolist(),
+        "failure_penalty": table.failure_penalty,
+    }
     return table, facts
 
 
@@ -81,7 +87,7 @@ def maybe_translate(cfg: Config, used: bool) -> RewardTable | None:
         return None
     table, facts = translated_table(cfg)
     print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
-    print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}")
+    print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}, failure penalty {facts['failure_penalty']}")
     return table
 
 

@@ -98,3 +98,24 @@ def test_bare_task_without_rm_transforms():
     check_env_specs(env, break_when_any_done="both")
     env.close()
     assert torch.is_tensor(env.observation_spec["x_position"].zero())
+
+
+def test_a_fall_pays_the_translated_failure_penalty():
+    from torchrl_nrt.envs import load_source, make_stacked_env
+    from torchrl_nrt.translation import match
+    from torchrl_nrt.translation.translate import translate
+
+    source, target = load_source("NChain-F"), load_rm("SparseHopper")
+    table = translate(source.potentials, match(source.rm, target), target)
+    env = make_stacked_env("SparseHopper", table, seed=0)
+    try:
+        torch.manual_seed(0)
+        data = env.rollout(1000, break_when_any_done=True)  # a random Hopper falls within tens of steps
+        nxt = data["next"]
+        assert bool(nxt["terminated"][-1]) and int(nxt["rm_state"][-1]) not in target.terminal_states
+        extra = (nxt["shaped_reward"] - nxt["reward"]).squeeze(-1)
+        progress = table.potentials[nxt["rm_state"]] - table.potentials[data["rm_state"]]
+        expected = progress - torch.nn.functional.one_hot(torch.tensor(len(extra) - 1), len(extra)) * 100.0
+        torch.testing.assert_close(extra, expected)
+    finally:
+        env.close()

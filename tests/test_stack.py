@@ -76,6 +76,8 @@ def machine_and_table(seed: int, terminal_potential: str):
     potentials = torch.rand(len(rm.states), generator=torch.Generator().manual_seed(seed)) * 10 - 5
     shaped = RewardTable.potential_shaping(rm, potentials, 0.9, keep_machine_rewards=True)
     table = RewardTable(shaped.coefficients, torch.rand(rm.num_transitions) < 0.7, shaped.potentials, 0.9, terminal_potential)
+    if seed % 2:  # the env's own terminations outside the machine's terminal states pay a penalty
+        table = table.with_failure_penalty(rm, 2.5)
     return rm, props, table
 
 

@@ -440,14 +440,28 @@ def test_progress_shaping_sums_to_the_progress_made_even_on_termination():
         for step in range(40):
             labels = torch.rand(len(tgt.propositions), generator=gen) < 0.4
             u_next, t = compiled.step(u, labels)
-            # the env may also terminate on its own (e.g. an unhealthy Ant): the progress is kept
-            ended = bool(compiled.terminal[u_next]) or (episode % 3 == 0 and step == 10)
+            # the env may also terminate on its own (e.g. an unhealthy Ant): the progress is kept,
+            # and the fall pays the failure penalty (0.1 x the task reward of 1000)
+            fell = episode % 3 == 0 and step == 10 and not bool(compiled.terminal[u_next])
+            ended = bool(compiled.terminal[u_next]) or fell
             total += float(table.reward(u, u_next, t, torch.tensor(ended), control=torch.tensor(0.0)))
             u = u_next
             if ended:
                 break
-        assert total == pytest.approx(float(table.potentials[u] - table.potentials[tgt.initial_index]), abs=1e-3)
-        assert total >= 0.0
+        progress = float(table.potentials[u] - table.potentials[tgt.initial_index])
+        assert total == pytest.approx(progress - (100.0 if fell else 0.0), abs=1e-3)
+        assert progress >= 0.0
+    assert table.failure_penalty == 100.0
+
+
+def test_failure_penalty_share_of_the_task_reward():
+    src, tgt = load_rm("NChain-F"), load_rm("SparseHopper")
+    pots, found = machine_values(src, 0.9), match(src, tgt)
+    assert translate(pots, found, tgt, failure=0.25).failure_penalty == 250.0
+    assert translate(pots, found, tgt, failure=0.0).failure_penalty == 0.0
+    assert translate(pots, found, tgt, shaping="paper", gamma=0.9).failure_penalty == 0.0  # the paper's reading: none
+    with pytest.raises(RewardTableError, match=r"failure must be a finite number >= 0, got -0.5"):
+        translate(pots, found, tgt, failure=-0.5)
 
 
 def test_translate_rejects_bad_options():

@@ -14,6 +14,11 @@ termination) and is kept on truncation, so over an episode the shaping terms tel
 next state's own potential is used on every step, terminated or not (the progress shaping of
 :func:`~torchrl_nrt.translation.translate`: reaching the goal or dying keeps the progress made).
 
+``failure_penalty`` (with the machine's ``terminal`` states) is a plain reward, not a potential
+term: a step that the *env* terminates while the machine's next state is not terminal (a robot
+falling over, not the goal) pays ``−failure_penalty``. Sparse robot tasks drop the env's
+per-step alive reward, so without it a policy paying a control cost learns to fall at once.
+
 Constant machine rewards, potential shaping and translated tables are all tables.
 
 Examples:
@@ -81,10 +86,13 @@ class RewardTable(nn.Module):
         potentials: ``[U]`` potential per state index.
         gamma: the shaping discount γ_R.
         terminal_potential: ``"zero"`` (φ(next) = 0 on termination) or ``"keep"`` (φ(next) always).
+        failure_penalty: paid (negated) on a step the env terminates outside the machine's terminal
+            states; needs ``terminal``.
+        terminal: ``[U]`` bool, the machine's terminal states (see :meth:`with_failure_penalty`).
 
     Raises:
-        RewardTableError: on inconsistent shapes, a γ outside ``[0, 1]`` or an unknown
-            ``terminal_potential``.
+        RewardTableError: on inconsistent shapes, a γ outside ``[0, 1]``, an unknown
+            ``terminal_potential``, or a negative, non-finite or machine-less ``failure_penalty``.
     """
 
     def __init__(
@@ -94,6 +102,8 @@ class RewardTable(nn.Module):
         potentials: torch.Tensor,
         gamma: float = 1.0,
         terminal_potential: str = "zero",
+        failure_penalty: float = 0.0,
+        terminal: torch.Tensor | Sequence[bool] | None = None,
     ) -> None:
         super().__init__()
         coefficients = torch.as_tensor(coefficients, dtype=torch.float32)
@@ -113,8 +123,19 @@ class RewardTable(nn.Module):
             raise RewardTableError(
                 f"terminal_potential must be one of {TERMINAL_POTENTIALS!r}, got {terminal_potential!r}"
             )
+        if not (math.isfinite(failure_penalty) and failure_penalty >= 0):
+            raise RewardTableError(f"failure_penalty must be a finite number >= 0, got {failure_penalty!r}")
+        if terminal is None and failure_penalty:
+            raise RewardTableError("failure_penalty needs the machine's terminal states (terminal=...)")
+        terminal = torch.zeros(potentials.shape, dtype=torch.bool) if terminal is None else torch.as_tensor(terminal, dtype=torch.bool)
+        if terminal.shape != potentials.shape:
+            raise RewardTableError(
+                f"terminal must have shape {tuple(potentials.shape)!r} (one per state), got {tuple(terminal.shape)!r}"
+            )
         self.gamma = float(gamma)
         self.terminal_potential = terminal_potential
+        self.failure_penalty = float(failure_penalty)
+        self.register_buffer("terminal", terminal)
         self.register_buffer("coefficients", coefficients)
         self.register_buffer("shaping", shaping)
         self.register_buffer("potentials", potentials)
@@ -155,6 +176,24 @@ class RewardTable(nn.Module):
         base = cls.from_machine(rm).coefficients if keep_machine_rewards else torch.zeros(rm.num_transitions, 3)
         return cls(base, torch.ones(rm.num_transitions, dtype=torch.bool), potentials_tensor(rm, potentials), gamma)
 
+    def with_failure_penalty(self, rm: RewardMachine, penalty: float) -> RewardTable:
+        """This table, also paying ``−penalty`` on a step the env terminates outside ``rm``'s terminal states.
+
+        Examples:
+            >>> from torchrl_nrt import RewardMachine
+            >>> rm = RewardMachine.from_text("0\\n[1]\\n(0, 1, 'a', ConstantRewardFunction(1))")
+            >>> table = RewardTable.from_machine(rm).with_failure_penalty(rm, 5.0)
+            >>> u, u_next, t = torch.tensor([0, 0, 0]), torch.tensor([0, 1, 0]), torch.tensor([1, 0, 1])
+            >>> table.reward(u, u_next, t, terminated=torch.tensor([False, True, True]))  # stay, goal, fall
+            tensor([ 0.,  1., -5.])
+        """
+        self.check_machine(rm)
+        terminal = torch.zeros(len(rm.states), dtype=torch.bool)
+        terminal[[rm.state_index(s) for s in rm.terminal_states]] = True
+        return type(self)(
+            self.coefficients, self.shaping, self.potentials, self.gamma, self.terminal_potential, penalty, terminal
+        )
+
     @property
     def num_transitions(self) -> int:
         """Number of transition ids."""
@@ -182,6 +221,13 @@ class RewardTable(nn.Module):
                 f"the reward table has {self.num_transitions} transitions and {self.num_states} states, "
                 f"the machine {rm.num_transitions} transitions and {len(rm.states)} states"
             )
+        if self.failure_penalty:
+            terminal = [rm.states[i] for i in self.terminal.nonzero().flatten().tolist()]
+            if terminal != list(rm.terminal_states):
+                raise RewardTableError(
+                    f"the reward table's failure_penalty counts states {terminal!r} as terminal, "
+                    f"the machine's terminal states are {list(rm.terminal_states)!r}"
+                )
 
     def edge_reward(
         self, transition: torch.Tensor, control: torch.Tensor | None = None, forward: torch.Tensor | None = None
@@ -205,11 +251,14 @@ class RewardTable(nn.Module):
     ) -> torch.Tensor:
         """The table's reward for a batch of transitions (all arguments of one shape; float32 out)."""
         out = self.edge_reward(transition, control, forward)
+        terminated = terminated.reshape(transition.shape)
+        if self.failure_penalty:
+            out = out - self.failure_penalty * (terminated & ~self.terminal[u_next]).to(out.dtype)
         if self._shaping_mode == "none":
             return out
         next_potential = self.potentials[u_next]
         if self.terminal_potential == "zero":
-            next_potential = torch.where(terminated.reshape(transition.shape), 0.0, next_potential)
+            next_potential = torch.where(terminated, 0.0, next_potential)
         shaped = self.gamma * next_potential - self.potentials[u]
         if self._shaping_mode == "some":
             shaped = self.shaping_weight[transition] * shaped
@@ -225,6 +274,9 @@ class RewardTable(nn.Module):
             "shaping": self.shaping.tolist(),
             "potentials": self.potentials.tolist(),
         }
+        if self.failure_penalty:
+            out["failure_penalty"] = self.failure_penalty
+            out["terminal"] = self.terminal.tolist()
         if rm is not None:
             self.check_machine(rm)
             out["machine"] = rm.to_text()
@@ -248,10 +300,13 @@ class RewardTable(nn.Module):
             torch.tensor(data["potentials"], dtype=torch.float32),
             float(data["gamma"]),  # type: ignore[arg-type]
             str(data.get("terminal_potential", "zero")),  # tables written before the option: "zero"
+            float(data.get("failure_penalty", 0.0)),  # type: ignore[arg-type]
+            data.get("terminal"),  # type: ignore[arg-type]
         )
 
     def extra_repr(self) -> str:
         return (
             f"transitions={self.num_transitions}, states={self.num_states}, gamma={self.gamma}, "
             f"terminal_potential={self.terminal_potential!r}"
+            + (f", failure_penalty={self.failure_penalty}" if self.failure_penalty else "")
         )

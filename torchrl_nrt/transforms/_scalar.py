@@ -140,6 +140,7 @@ class ScalarStack:
             self.potentials: list[float] = table.potentials.tolist()
             self.gamma = table.gamma
             self.zero_on_termination = table.terminal_potential == "zero"
+            self.failure_penalty = table.failure_penalty
 
     def step(self, u: int, next_tensordict: TensorDictBase) -> TensorDictBase:
         """Writes the step from state index ``u`` into ``next_tensordict`` (see the stack's ``_step``).
@@ -168,6 +169,8 @@ class ScalarStack:
                 delta += self.control[t] * float(next_tensordict.get(k.control))
             if k.forward is not None and self.forward[t]:
                 delta += self.forward[t] * float(next_tensordict.get(k.forward))
+            if self.failure_penalty and not ended and bool(require(next_tensordict, k.terminated, k.owner)):
+                delta -= self.failure_penalty  # the env ended the episode outside the machine's terminal states
             if self.shaping[t]:
                 zero = self.zero_on_termination and (ended or bool(require(next_tensordict, k.terminated, k.owner)))
                 after = 0.0 if zero else self.potentials[u_next]

@@ -23,6 +23,12 @@ milestones (docs/shaping_study.md gives the measurements behind each choice):
   (the task reward, e.g. 1000 at the goal), times ``scale``;
 * ``terminal_potential="keep"``: an episode ends (goal, failure, truncation) without taking the
   progress back;
+* failure penalty: a step the env terminates outside the machine's terminal states (Hopper or
+  Ant falling over) pays ``−failure ·`` the task reward (``failure=0.1``: −100 against 1000 at
+  the goal; :meth:`RewardTable.with_failure_penalty`). The sparse robot tasks drop the env's alive
+  reward, and with "keep" a fall costs nothing, so a policy paying a control cost learnt to fall
+  within ~12 steps and never left the first state (Hopper, seed 2). Tasks that never terminate
+  outside the machine's terminal states (HalfCheetah, NChain, Sign) are unaffected;
 * γ_R = 1 when the target machine has no cycle between distinct states (the sparse MuJoCo
   chains): passing a checkpoint pays ``φ(u') − φ(u)`` once. A machine with cycles (NChain, where
   the agent can step back) would let an agent with discount γ < 1 earn by going back and forth
@@ -45,6 +51,8 @@ Examples:
     >>> progress = translate(machine_values(src, 0.9), match(src, tgt), tgt)  # an acyclic chain: γ_R = 1
     >>> [round(v, 1) for v in progress.potentials.tolist()], progress.gamma, progress.terminal_potential
     ([0.0, 106.0, 223.8, 354.6, 500.0, 500.0], 1.0, 'keep')
+    >>> progress.failure_penalty, paper.failure_penalty
+    (100.0, 0.0)
 """
 
 
@@ -78,6 +86,7 @@ def translate(
     fraction: float = 0.5,
     agent_gamma: float | None = None,
     source_gamma: float | None = None,
+    failure: float = 0.1,
 ) -> RewardTable:
     """The target's reward table from source potentials through ``matched`` (Eq. 7, Eq. 9).
 
@@ -95,12 +104,13 @@ def translate(
         agent_gamma: the learning agent's discount, the ``"progress"`` γ_R on machines with cycles.
         source_gamma: the source's discount, the ``"paper"`` γ_R when ``gamma`` is ``None`` (read
             from ``source`` when it is a :class:`Potentials`).
+        failure: ``"progress"`` only: the failure penalty as a share of the task reward (0: none).
 
     Raises:
         RewardTableError: the map names an unknown state, a mapped source state has no potential
             (never visited by the source agent), ``scale`` or ``fraction`` is not finite, ``shaping``
-            is unknown, ``"paper"`` is asked for without ``gamma``, or ``"progress"`` on a machine with
-            cycles gets neither ``gamma`` nor ``agent_gamma``.
+            is unknown, ``"paper"`` is asked for without ``gamma``, ``"progress"`` on a machine with
+            cycles gets neither ``gamma`` nor ``agent_gamma``, or ``failure`` is negative or not finite.
     """
     phi = source.as_dict() if isinstance(source, Potentials) else dict(source)
     if shaping not in SHAPINGS:
@@ -109,6 +119,8 @@ def translate(
         raise RewardTableError(f"scale must be finite, got {scale!r}")
     if not (math.isfinite(fraction) and fraction > 0):
         raise RewardTableError(f"fraction must be a positive number, got {fraction!r}")
+    if not (math.isfinite(failure) and failure >= 0):
+        raise RewardTableError(f"failure must be a finite number >= 0, got {failure!r}")
     if shaping == "auto":
         shaping = "progress" if nx.is_directed_acyclic_graph(transition_graph(target)) else "paper"
     if shaping == "paper" and gamma is None:
@@ -132,7 +144,14 @@ def translate(
     values = {s: scale * v for s, v in values.items()}
     if gamma is None:
         gamma = _progress_gamma(target, agent_gamma)
-    return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, "keep")
+    table = RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, "keep")
+    penalty = failure * _task_reward(target)
+    return table.with_failure_penalty(target, penalty) if penalty > 0 else table
+
+
+def _task_reward(target: RewardMachine) -> float:
+    """The target machine's largest constant edge reward (the task reward, e.g. 1000 at the goal), or 0."""
+    return max((e.reward.coefficients[0] for e in target.edges), default=0.0)
 
 
 def _progress_gamma(target: RewardMachine, agent_gamma: float | None) -> float:
@@ -178,7 +197,7 @@ def _progress_potentials(raw: Mapping[int, float], target: RewardMachine, fracti
             shifted[s] = top
         elif kinds[s] == "failing":
             shifted[s] = bottom
-    task = max((e.reward.coefficients[0] for e in target.edges), default=0.0)
+    task = _task_reward(target)
     span = top - bottom
     factor = fraction * task / span if task > 0 and span > 0 else 1.0
     return {s: factor * v for s, v in shifted.items()}
