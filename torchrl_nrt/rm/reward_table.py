@@ -223,7 +223,7 @@ class RewardTable(nn.Module):
             )
         if self.failure_penalty:
             terminal = [rm.states[i] for i in self.terminal.nonzero().flatten().tolist()]
-            if terminal != list(rm.terminal_states):
+            if set(terminal) != set(rm.terminal_states):
                 raise RewardTableError(
                     f"the reward table's failure_penalty counts states {terminal!r} as terminal, "
                     f"the machine's terminal states are {list(rm.terminal_states)!r}"
