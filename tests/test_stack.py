@@ -152,6 +152,8 @@ def test_transforms_appended_or_inserted_into_the_stack_run_in_place(scalar):
     assert float(got["next", "shaped_return"].abs().sum()) > 0
     for key in [*ENTRIES, "shaped_return", "env_return"]:
         torch.testing.assert_close(got["next", key], expected["next", key], msg=key)
+    env.transform.pop()  # the split of added transforms is recomputed after a change
+    assert "shaped_return" not in env.rollout(5)["next"].keys() and "env_return" in env.rollout(5)["next"].keys()
 
 
 def test_removing_a_stage_of_the_stack_is_an_error():

@@ -150,8 +150,19 @@ class RewardMachineStack(Compose):
         )
         return ScalarStack(compiled, table, ScalarLabeler(conditions), keys, observer.eye if observer is not None else None)
 
+    def empty_cache(self) -> None:
+        """Also forgets :meth:`_added`'s split (every ``Compose`` mutation calls this)."""
+        super().empty_cache()
+        self._split: tuple[list[Any], list[Any]] | None = None
+
     def _added(self) -> tuple[list[Any], list[Any]]:
-        """The transforms added before and after the stack's own stages (``append``/``insert``)."""
+        """The transforms added before and after the stack's own stages (``append``/``insert``), cached."""
+        split = getattr(self, "_split", None)
+        if split is None:
+            split = self._split = self._find_added()
+        return split
+
+    def _find_added(self) -> tuple[list[Any], list[Any]]:
         stages = list(self.transforms)
         own = [t for t in (self.labeler, self.tracker, self.rewarder, self.observer) if t is not None]
         start = next((i for i, t in enumerate(stages) if t is own[0]), None)
