@@ -67,6 +67,8 @@ eval:
   interval: 1000             # frames between evaluations
   episodes: 4                # greedy episodes each time, one per eval env (the chain and the greedy policy are
                              # deterministic, so they coincide: each evaluation's success is 0 or 1)
+  only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
+                             # and writes <run dir>/evaluation.json
 
 logger:
   backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)

@@ -59,6 +59,8 @@ eval:
   interval: 25000            # frames between evaluations
   episodes: 3                # deterministic evaluation episodes each time
   sampled_episodes: 0        # >0: also that many episodes with actions sampled from the policy (eval/sampled_*)
+  only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
+                             # and writes <run dir>/evaluation.json
 
 logger:
   backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)

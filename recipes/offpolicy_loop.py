@@ -22,6 +22,7 @@ from torchrl.data import ReplayBuffer
 from utils_common import (
     Config,
     append_result,
+    evaluate_checkpoint,
     load_checkpoint,
     make_collector,
     make_logger,
@@ -54,6 +55,8 @@ def train_offpolicy(
 ) -> dict[str, float]:
     """Trains with ``update`` on replayed data from ``policy``'s collection; returns the final evaluation.
 
+    With ``eval.only`` it evaluates the checkpoint of ``checkpoint.resume`` instead (no training).
+
     Args:
         state: the modules a checkpoint holds (restored from ``checkpoint.resume``).
         update: called once per batch when the buffer is warm; returns its gradient steps and metrics.
@@ -66,6 +69,8 @@ def train_offpolicy(
     if cfg.checkpoint.resume:
         frames, restored = load_checkpoint(cfg.checkpoint.resume, state, buffer if cfg.checkpoint.buffer else None)
         print(f"resumed from {cfg.checkpoint.resume} at {frames} frames (buffer {'restored' if restored else 'empty'})")
+    if cfg.eval.only:
+        return evaluate_checkpoint(cfg, run_dir, frames, evaluate)
     remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
     # random actions only on a fresh start; a resumed run refills an empty buffer with its own policy
     random_frames = 0 if cfg.checkpoint.resume else cfg.collector.init_random_frames

@@ -18,7 +18,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from plot_results import plot_runs
-from utils_common import Config, append_result, load_checkpoint, make_collector, make_logger, result_row, results_file, save_checkpoint
+from utils_common import Config, append_result, evaluate_checkpoint, load_checkpoint, make_collector, make_logger, result_row, results_file, save_checkpoint
 from utils_ppo import evaluation, train_metrics
 
 
@@ -36,6 +36,8 @@ def train_ppo(
     num_states: int,
 ) -> dict[str, float]:
     """Trains ``actor``/``critic`` with PPO on ``cfg``; returns the final evaluation's metrics.
+
+    With ``eval.only`` it evaluates the checkpoint of ``checkpoint.resume`` instead (no training).
 
     ``table`` is the translated reward table (the loss then trains on ``"shaped_reward"``) or ``None``.
     """
@@ -60,6 +62,8 @@ def train_ppo(
     if cfg.checkpoint.resume:
         frames, _ = load_checkpoint(cfg.checkpoint.resume, {"loss": loss_module, "optim": optim})
         print(f"resumed from {cfg.checkpoint.resume} at {frames} frames")
+    if cfg.eval.only:
+        return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, actor, accepting))
 
     # ---------------------------------------------------------------- collector, buffer, logger
     remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)

@@ -48,6 +48,8 @@ def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -
         node[leaf] = yaml.safe_load(raw)
     if cfg["variant"] not in variants:
         raise SystemExit(f"variant must be one of {tuple(variants)!r}, got {cfg['variant']!r}")
+    if cfg["eval"].get("only") and not cfg["checkpoint"]["resume"]:
+        raise SystemExit("eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH")
     return Config(cfg)
 
 
@@ -89,6 +91,19 @@ def result_row(cfg: Config, frames: int, metrics: dict[str, float]) -> dict[str,
         "eval_success_rate": metrics["eval/success_rate"],
         "eval_return": metrics["eval/return"],
     }
+
+
+def evaluate_checkpoint(cfg: Config, run_dir: Path, frames: int, evaluate: Any) -> dict[str, Any]:
+    """``eval.only``: ``evaluate()`` on the policy restored from ``checkpoint.resume``, without training.
+
+    The metrics, with the checkpoint's path and frames, are printed as one JSON line and written to
+    ``run_dir/evaluation.json``; ``results.jsonl`` is left as it is.
+    """
+    report = {"checkpoint": str(cfg.checkpoint.resume), "frames": frames, **evaluate()}
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "evaluation.json").write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    print(json.dumps(report))
+    return report
 
 
 def save_checkpoint(

@@ -73,6 +73,30 @@ def test_ppo_ant_resumes_the_learning_rate_schedule(tmp_path):
     assert [round(float(v), 8) for v in values] == [0.001 * (1 - 24 / 32), 0.0]
 
 
+def test_ppo_ant_evaluates_a_checkpoint(tmp_path):
+    """``eval.only`` scores a saved policy, deterministic and sampled, and trains nothing."""
+    args = [sys.executable, str(RECIPES / "ppo_ant.py"), "variant=ppo-rm", *TINY, f"logger.dir={tmp_path}"]
+    first = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr[-3000:]
+    run = tmp_path / "SparseAnt-ppo-rm-s0"
+    before = (run / "results.jsonl").read_text()
+    checkpoint = run / "checkpoint.pt"
+    result = subprocess.run(
+        [*args, "eval.only=true", "eval.episodes=2", "eval.sampled_episodes=2", f"checkpoint.resume={checkpoint}"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = json.loads((run / "evaluation.json").read_text())
+    assert json.loads(result.stdout.splitlines()[-1]) == report
+    assert report["frames"] == 1024 and report["checkpoint"] == str(checkpoint)
+    for name in ("success_rate", "return", "final_rm_state"):
+        assert f"eval/{name}" in report and f"eval/sampled_{name}" in report
+    assert 0.0 <= report["eval/success_rate"] <= 1.0 and 0.0 <= report["eval/sampled_success_rate"] <= 1.0
+    assert (run / "results.jsonl").read_text() == before
+
+
 def test_train_source_writes_an_artifact(tmp_path):
     out = tmp_path / "nchain5.json"
     result = subprocess.run(

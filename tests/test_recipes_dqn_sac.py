@@ -89,6 +89,36 @@ def test_dqn_nchain_resumes(tmp_path):
     assert [r["frames"] for r in rows_of(run_dir)] == [256, 512, 768]
 
 
+def test_dqn_nchain_evaluates_a_checkpoint(tmp_path):
+    """``eval.only`` restores the saved Q network and scores it as the run's final evaluation did, without training."""
+    run("dqn_nchain.py", "variant=dqn-nrt-reward", f"logger.dir={tmp_path}", *DQN_TINY)
+    run_dir = tmp_path / "NChain-9-dqn-nrt-reward-s0"
+    final = rows_of(run_dir)[-1]
+    result = run(
+        "dqn_nchain.py",
+        "variant=dqn-nrt-reward",
+        f"logger.dir={tmp_path}",
+        *DQN_TINY,
+        "eval.only=true",
+        f"checkpoint.resume={run_dir / 'checkpoint.pt'}",
+    )
+    report = json.loads((run_dir / "evaluation.json").read_text())
+    assert json.loads(result.stdout.splitlines()[-1]) == report
+    assert report["frames"] == 512 and report["checkpoint"] == str(run_dir / "checkpoint.pt")
+    # greedy policy on the deterministic chain: the restored network repeats the final evaluation
+    assert (report["eval/success_rate"], report["eval/return"]) == (final["eval_success_rate"], final["eval_return"])
+    assert [r["frames"] for r in rows_of(run_dir)] == [256, 512]  # no training, no new rows
+
+
+def test_eval_only_needs_a_checkpoint(tmp_path):
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "dqn_nchain.py"), "eval.only=true", f"logger.dir={tmp_path}"],
+        capture_output=True, text=True, timeout=120, env=ENV,
+    )
+    assert result.returncode != 0
+    assert "eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH" in result.stderr
+
+
 def test_dqn_nchain_rejects_a_ppo_variant(tmp_path):
     result = subprocess.run(
         [sys.executable, str(RECIPES / "dqn_nchain.py"), "variant=ppo", f"logger.dir={tmp_path}"],
