@@ -201,3 +201,26 @@ def test_summarize_results_reports_first_success_and_later_drops(tmp_path):
         capture_output=True, text=True, timeout=60,
     )
     assert missing.returncode != 0 and "no rows for task 'Nope'" in missing.stderr
+
+
+def test_plot_scalars_summarises_csv_logs(tmp_path):
+    """The last-quarter mean and the smoothing are computed from the CSV logger's files; a missing scalar is named."""
+    for name, values in {"run-a": [0.0] * 6 + [1.0, 0.5], "run-b": [0.2] * 4}.items():
+        scalars = tmp_path / name / name / "scalars" / "train"
+        scalars.mkdir(parents=True)
+        (scalars / "success_rate.csv").write_text("".join(f"{1024 * (i + 1)},{v}\n" for i, v in enumerate(values)))
+    out = tmp_path / "plot.png"
+    args = [sys.executable, str(RECIPES / "plot_scalars.py"), str(tmp_path / "run-a"), str(tmp_path / "run-b"), "-o", str(out)]
+    result = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "run-a: train/success_rate last-quarter mean 0.750" in result.stdout  # mean of the last 2 of 8 points
+    assert "run-b: train/success_rate last-quarter mean 0.200" in result.stdout
+    assert out.stat().st_size > 0
+    missing = subprocess.run([*args[:3], "--scalar", "eval/nope"], capture_output=True, text=True, timeout=120)
+    assert missing.returncode != 0 and "has no scalar 'eval/nope'" in missing.stderr
+
+    sys.path.insert(0, str(RECIPES))
+    from plot_scalars import last_quarter_mean, smooth
+
+    assert smooth([0.0, 1.0, 2.0, 3.0], 2) == [0.0, 0.5, 1.5, 2.5]
+    assert last_quarter_mean([1.0, 2.0, 3.0]) == 3.0
