@@ -54,7 +54,9 @@ model:
 eval:
   interval: 20480            # frames between evaluations
   episodes: 3                # deterministic evaluation episodes each time
-  sampled_episodes: 0        # >0: also that many episodes with actions sampled from the policy (eval/sampled_*)
+  sampled_episodes: 10       # >0: also that many episodes with actions sampled from the policy (eval/sampled_*);
+                             # here the informative figure early on: a young agent's deterministic policy repeats one
+                             # action (measured at 150k frames: 500 x move forward, docs/results/README.md)
   only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
                              # and writes <run dir>/evaluation.json
 

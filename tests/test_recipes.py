@@ -155,7 +155,7 @@ def test_ppo_sign_smoke(tmp_path, display, variant, env):
     source = "SignWithTrap" if env.endswith("Trap") else "TextSign"
     args = [f"variant={variant}", f"env.name={env}", f"nrt.source={source}", f"logger.dir={tmp_path}", *TINY]
     result = subprocess.run(
-        [sys.executable, str(RECIPES / "ppo_sign.py"), *args, "loss.mini_batch_size=128"],
+        [sys.executable, str(RECIPES / "ppo_sign.py"), *args, "loss.mini_batch_size=128", "eval.sampled_episodes=1"],
         capture_output=True,
         text=True,
         timeout=600,
@@ -165,6 +165,7 @@ def test_ppo_sign_smoke(tmp_path, display, variant, env):
     rows = [json.loads(line) for line in (run / "results.jsonl").read_text().splitlines()]
     assert [r["frames"] for r in rows] == [512, 1024] and rows[0]["variant"] == variant
     assert (run / "checkpoint.pt").exists() and (run / "learning_curve.png").exists()
+    assert (run / run.name / "scalars" / "eval" / "sampled_success_rate.csv").exists()
 
 
 def test_ppo_ant_paper_shaping_and_tag_smoke(tmp_path):
