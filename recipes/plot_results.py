@@ -17,6 +17,10 @@ import json
 from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def read_rows(paths: Iterable[Path]) -> list[dict]:
@@ -60,10 +64,17 @@ def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> 
         ax_r.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))  # beside the curves, not over them
     if title:
         fig.suptitle(title)
+    return save_figure(fig, out, dpi=110)
+
+
+def save_figure(fig: Figure, out: Path, dpi: int) -> Path:
+    """Lays out ``fig``, writes it to ``out`` (PNG; parent folders made) and closes it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=dpi)
     plt.close(fig)
     return out
 

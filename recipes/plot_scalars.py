@@ -15,7 +15,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from plot_results import save_figure  # noqa: E402
 
 
 def scalar_file(run_dir: Path, name: str) -> Path:
@@ -76,10 +80,7 @@ def plot_scalar(run_dirs: list[Path], name: str, out: Path, window: int = 10) ->
     ax.set_ylabel(f"{name} (mean of {window} logged points)")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    save_figure(fig, out, dpi=120)
     return summary
 
 
