@@ -30,7 +30,8 @@ def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -
     """The YAML config at ``path`` with ``section.key=value`` overrides (values read as YAML scalars).
 
     Raises:
-        SystemExit: naming the override, for an unknown key, a malformed override or a variant not in ``variants``.
+        SystemExit: naming the override, for an unknown key, a malformed override, a variant not in ``variants``,
+            fewer than 1 evaluation episode, or ``eval.only`` without a checkpoint.
     """
     cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
     for item in overrides:
@@ -48,6 +49,8 @@ def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -
         node[leaf] = yaml.safe_load(raw)
     if cfg["variant"] not in variants:
         raise SystemExit(f"variant must be one of {tuple(variants)!r}, got {cfg['variant']!r}")
+    if not isinstance(cfg["eval"]["episodes"], int) or cfg["eval"]["episodes"] < 1:
+        raise SystemExit(f"eval.episodes must be a whole number of at least 1, got {cfg['eval']['episodes']!r}")
     if cfg["eval"].get("only") and not cfg["checkpoint"]["resume"]:
         raise SystemExit("eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH")
     return Config(cfg)

@@ -119,6 +119,15 @@ def test_eval_only_needs_a_checkpoint(tmp_path):
     assert "eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH" in result.stderr
 
 
+def test_eval_episodes_must_be_at_least_one(tmp_path):
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "dqn_nchain.py"), "eval.episodes=0", f"logger.dir={tmp_path}"],
+        capture_output=True, text=True, timeout=120, env=ENV,
+    )
+    assert result.returncode != 0
+    assert "eval.episodes must be a whole number of at least 1, got 0" in result.stderr
+
+
 def test_dqn_nchain_rejects_a_ppo_variant(tmp_path):
     result = subprocess.run(
         [sys.executable, str(RECIPES / "dqn_nchain.py"), "variant=ppo", f"logger.dir={tmp_path}"],
