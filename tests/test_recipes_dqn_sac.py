@@ -110,22 +110,19 @@ def test_dqn_nchain_evaluates_a_checkpoint(tmp_path):
     assert [r["frames"] for r in rows_of(run_dir)] == [256, 512]  # no training, no new rows
 
 
-def test_eval_only_needs_a_checkpoint(tmp_path):
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("eval.only=true", "eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH"),
+        ("eval.episodes=0", "eval.episodes must be a whole number of at least 1, got 0"),
+    ],
+)
+def test_bad_eval_settings_are_named(tmp_path, override, message):
     result = subprocess.run(
-        [sys.executable, str(RECIPES / "dqn_nchain.py"), "eval.only=true", f"logger.dir={tmp_path}"],
+        [sys.executable, str(RECIPES / "dqn_nchain.py"), override, f"logger.dir={tmp_path}"],
         capture_output=True, text=True, timeout=120, env=ENV,
     )
-    assert result.returncode != 0
-    assert "eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH" in result.stderr
-
-
-def test_eval_episodes_must_be_at_least_one(tmp_path):
-    result = subprocess.run(
-        [sys.executable, str(RECIPES / "dqn_nchain.py"), "eval.episodes=0", f"logger.dir={tmp_path}"],
-        capture_output=True, text=True, timeout=120, env=ENV,
-    )
-    assert result.returncode != 0
-    assert "eval.episodes must be a whole number of at least 1, got 0" in result.stderr
+    assert result.returncode != 0 and message in result.stderr
 
 
 def test_dqn_nchain_rejects_a_ppo_variant(tmp_path):
