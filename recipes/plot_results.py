@@ -17,6 +17,7 @@ import json
 from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -37,13 +38,19 @@ def read_rows(paths: Iterable[Path]) -> list[dict]:
     return rows
 
 
-def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> Path:
-    """Draws the curves of ``paths`` into ``out`` (PNG)."""
+def pyplot() -> ModuleType:
+    """``matplotlib.pyplot`` on the Agg backend (files only, no display needed), imported on first use."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> Path:
+    """Draws the curves of ``paths`` into ``out`` (PNG)."""
+    plt = pyplot()
     rows = read_rows(paths)
     tasks = sorted({r["task"] for r in rows})
     fig, axes = plt.subplots(max(len(tasks), 1), 2, figsize=(15, 3.6 * max(len(tasks), 1)), squeeze=False)
@@ -69,13 +76,11 @@ def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> 
 
 def save_figure(fig: Figure, out: Path, dpi: int) -> Path:
     """Lays out ``fig``, writes it to ``out`` (PNG; parent folders made) and closes it."""
-    import matplotlib.pyplot as plt
-
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=dpi)
-    plt.close(fig)
+    pyplot().close(fig)
     return out
 
 

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_results import save_figure  # noqa: E402
+from plot_results import pyplot, save_figure  # noqa: E402
 
 
 def scalar_file(run_dir: Path, name: str) -> Path:
@@ -65,12 +65,7 @@ def last_quarter_mean(values: list[float]) -> float:
 
 def plot_scalar(run_dirs: list[Path], name: str, out: Path, window: int = 10) -> dict[str, float]:
     """Draws scalar ``name`` of every run into ``out``; returns each run's last-quarter mean by run name."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = pyplot().subplots(figsize=(7, 4))
     summary = {}
     for run_dir in run_dirs:
         frames, values = read_scalar(scalar_file(run_dir, name))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -96,7 +96,9 @@ def result_row(cfg: Config, frames: int, metrics: dict[str, float]) -> dict[str,
     }
 
 
-def evaluate_checkpoint(cfg: Config, run_dir: Path, frames: int, evaluate: Any) -> dict[str, Any]:
+def evaluate_checkpoint(
+    cfg: Config, run_dir: Path, frames: int, evaluate: Callable[[], dict[str, float]]
+) -> dict[str, Any]:
     """``eval.only``: ``evaluate()`` on the policy restored from ``checkpoint.resume``, without training.
 
     The metrics, with the checkpoint's path and frames, are printed as one JSON line and written to

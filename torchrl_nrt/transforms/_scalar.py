@@ -146,8 +146,9 @@ class ScalarStack:
         """Writes the step from state index ``u`` into ``next_tensordict`` (see the stack's ``_step``).
 
         Reads ``terminated`` only when the transition's shaping zeroes the potential on termination
-        or the table pays a failure penalty, and the env's reward terms only when the transition's coefficient is not 0 (their presence is
-        checked on the specs by :class:`~torchrl_nrt.transforms.RewardMachineReward`).
+        or the table pays a failure penalty, and the env's reward terms only when the transition's
+        coefficient is not 0 (their presence is checked on the specs by
+        :class:`~torchrl_nrt.transforms.RewardMachineReward`).
         """
         k = self.keys
         bits = self.labeler.bits(next_tensordict)
