@@ -38,7 +38,8 @@ loss:
   critic_coeff: 0.25
   entropy_coeff: 0.01        # discrete actions: a little entropy keeps exploring
   loss_critic_type: l2
-  reward_scale: 1.0          # factor on the training reward (value-target scale; advantages are normalised)
+  reward_scale: 1.0          # factor on the training reward (value-target scale)
+  normalize_advantage: true  # standardise the advantages of each mini-batch (false: raw GAE advantages)
   ppo_epochs: 4
   mini_batch_size: 256
 

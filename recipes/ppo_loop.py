@@ -1,6 +1,6 @@
 """The PPO training loop shared by ``ppo_ant.py`` and ``ppo_sign.py`` (TorchRL's MuJoCo PPO recipe shape).
 
-GAE, ``ClipPPOLoss`` with normalised advantages, Adam with linear LR decay, the collector of
+GAE, ``ClipPPOLoss`` (advantages normalised per mini-batch unless ``loss.normalize_advantage`` is off), Adam with linear LR decay, the collector of
 ``collector.backend``, periodic deterministic evaluation (success rate and task return),
 checkpoints it can resume from, the logger, ``results.jsonl`` and the learning curve.
 """
@@ -49,7 +49,7 @@ def train_ppo(
         entropy_coeff=cfg.loss.entropy_coeff,
         critic_coeff=cfg.loss.critic_coeff,
         loss_critic_type=cfg.loss.loss_critic_type,
-        normalize_advantage=True,
+        normalize_advantage=cfg.loss.normalize_advantage,
     )
     # train on "train_reward" = reward_scale x (translated or task reward); "reward" stays the task's for logging
     reward_key = "shaped_reward" if table is not None else "reward"

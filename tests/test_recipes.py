@@ -169,7 +169,9 @@ def test_ppo_sign_smoke(tmp_path, display, variant, env):
 
 
 def test_ppo_ant_paper_shaping_and_tag_smoke(tmp_path):
-    args = ["nrt.shaping=paper", "logger.tag=paper", "loss.reward_scale=0.01", f"logger.dir={tmp_path}", *TINY]
+    """The study's knobs: paper shaping, a result tag, the value-target scale, raw advantages."""
+    args = ["nrt.shaping=paper", "logger.tag=paper", "loss.reward_scale=0.01", "loss.normalize_advantage=false"]
+    args += [f"logger.dir={tmp_path}", *TINY]
     result = subprocess.run(
         [sys.executable, str(RECIPES / "ppo_ant.py"), *args], capture_output=True, text=True, timeout=600
     )
