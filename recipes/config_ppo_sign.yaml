@@ -13,7 +13,8 @@ env:
   machine_dir: null          # a folder written by `nrt generate` to use instead of the shipped machine
 
 nrt:
-  source: TextSign           # the shipped source artifact (SignWithTrap for the trap pair), or a path to one
+  source: null               # a shipped source artifact (torchrl_nrt.envs.load_source) or a path to one; null: the
+                             # env's paired source, TextSign for MiniworldSign, SignWithTrap for MiniworldSignWithTrap
   shaping: auto              # auto: progress on machines without cycles, paper on machines with cycles (docs/shaping_study.md)
                              # progress: offset, span = fraction x task reward, γ_R = 1, progress kept | paper: Eq. 7 as printed
   gamma: null                # shaping discount γ_R; null: 1 for progress (the agent's γ on cyclic machines), the source's γ for paper

@@ -16,7 +16,8 @@ env:
                              # of the shipped machine; null: the shipped one
 
 nrt:
-  source: NChain-F           # the shipped source artifact (torchrl_nrt.envs.load_source), or a path to one
+  source: null               # a shipped source artifact (torchrl_nrt.envs.load_source) or a path to one; null: the
+                             # env's paired source (torchrl_nrt.envs.paired_source), NChain-F for every MuJoCo target
   shaping: auto              # auto: progress on machines without cycles, paper on machines with cycles (docs/shaping_study.md)
                              # progress: offset, span = fraction x task reward, γ_R = 1, progress kept | paper: Eq. 7 as printed
   gamma: null                # shaping discount γ_R; null: 1 for progress (the agent's γ on cyclic machines), the source's γ for paper

@@ -4,7 +4,8 @@ The NRT pipeline on the paper's cross-domain pair: the shipped TextSign source a
 game: machine + Eq. 5 potentials), graph matching to the Miniworld target's machine (isomorphic:
 red key → blue box → red box), the translated edge-reward table, PPO with a CNN on the RGB image,
 deterministic evaluation of the success rate (all three objects, in order) and the task return.
-``env.name=MiniworldSignWithTrap nrt.source=SignWithTrap`` runs the trap pair.
+``env.name=MiniworldSignWithTrap`` runs the trap pair (with its paired source, SignWithTrap, unless
+``nrt.source`` names another).
 
 ``variant``: ``ppo`` (task reward), ``ppo-rm`` (RM state joins the CNN features), ``ppo-nrt-reward``
 (translated reward), ``ppo-nrt-rm-reward`` (both), ``naive-shaping`` (+10 per object, Fig. 11).

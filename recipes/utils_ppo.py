@@ -24,7 +24,7 @@ from torchrl.envs import (
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from utils_common import Config
 
-from torchrl_nrt.envs import load_rm, load_source, make_env, make_stacked_env
+from torchrl_nrt.envs import load_rm, load_source, make_env, make_stacked_env, paired_source
 from torchrl_nrt.generation import load_generated
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
@@ -54,8 +54,11 @@ def target_machine(cfg: Config) -> tuple[RewardMachine, dict[str, Any] | None]:
 
 
 def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
-    """The target's translated table from the source artifact (Eq. 7/9), and facts to log."""
-    source = cfg.nrt.source
+    """The target's translated table from the source artifact (Eq. 7/9), and facts to log.
+
+    ``nrt.source`` null takes the source the paper pairs with ``env.name`` (``torchrl_nrt.envs.paired_source``).
+    """
+    source = cfg.nrt.source or paired_source(cfg.env.name)
     artifact = SourceArtifact.load(source) if str(source).endswith(".json") else load_source(source)
     target = target_machine(cfg)[0]
     found = match(artifact.rm, target, approximate=cfg.nrt.approximate)

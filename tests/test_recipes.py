@@ -149,11 +149,20 @@ def display():
         yield name
 
 
-@pytest.mark.parametrize(("variant", "env"), [("ppo-nrt-rm-reward", "MiniworldSign"), ("naive-shaping", "MiniworldSignWithTrap")])
+SIGN_MATCHES = {  # the paired source's machine is the target's: an isomorphism, every state mapped to itself
+    "MiniworldSign": "match: isomorphic {'0': 0, '1': 1, '2': 2, '3': 3}",
+    "MiniworldSignWithTrap": "match: isomorphic {'0': 0, '1': 1, '2': 2, '3': 3, '4': 4}",
+}
+
+
+@pytest.mark.parametrize(
+    ("variant", "env"),
+    [("ppo-nrt-rm-reward", "MiniworldSign"), ("ppo-nrt-reward", "MiniworldSignWithTrap"), ("naive-shaping", "MiniworldSignWithTrap")],
+)
 def test_ppo_sign_smoke(tmp_path, display, variant, env):
+    """Each pair with its paired source by default (``nrt.source: null``): TextSign, SignWithTrap for the trap."""
     pytest.importorskip("miniworld")
-    source = "SignWithTrap" if env.endswith("Trap") else "TextSign"
-    args = [f"variant={variant}", f"env.name={env}", f"nrt.source={source}", f"logger.dir={tmp_path}", *TINY]
+    args = [f"variant={variant}", f"env.name={env}", f"logger.dir={tmp_path}", *TINY]
     result = subprocess.run(
         [sys.executable, str(RECIPES / "ppo_sign.py"), *args, "loss.mini_batch_size=128", "eval.sampled_episodes=1"],
         capture_output=True,
@@ -161,6 +170,7 @@ def test_ppo_sign_smoke(tmp_path, display, variant, env):
         timeout=600,
     )
     assert result.returncode == 0, result.stderr[-3000:]
+    assert (SIGN_MATCHES[env] in result.stdout) == variant.startswith("ppo-nrt")  # naive shaping translates nothing
     run = tmp_path / f"{env}-{variant}-s0"
     rows = [json.loads(line) for line in (run / "results.jsonl").read_text().splitlines()]
     assert [r["frames"] for r in rows] == [512, 1024] and rows[0]["variant"] == variant

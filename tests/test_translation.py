@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from torchrl_nrt import RewardMachine
-from torchrl_nrt.envs import load_rm, make_env
+from torchrl_nrt.envs import load_rm, make_env, paired_source
 from torchrl_nrt.errors import NRTError, RewardTableError
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.rm.text_format import Edge
@@ -351,6 +351,23 @@ def test_shipped_source_artifacts(name):
     path = {"NChain-5": [0, 1, 2], "NChain-F": [0, 1, 2, 3, 4, 5], "TextSign": [0, 1, 2], "SignWithTrap": [0, 1, 2]}[name]
     values = [art.potentials[s] for s in path]
     assert values == sorted(values)
+
+
+@pytest.mark.parametrize(
+    "target", ["NChain-9", "SparseHalfCheetah", "SparseHopper", "SparseAnt", "SparseCheetahDMC", "MiniworldSign", "MiniworldSignWithTrap"]
+)
+def test_paired_sources_match_every_target_state(target):
+    """The paper's pairs: the paired source's machine matches the target's exactly, no state left unmapped."""
+    from torchrl_nrt.envs import load_source
+
+    found = match(load_source(paired_source(target)).rm, load_rm(target))
+    assert found.kind in ("isomorphic", "homomorphic")
+    assert None not in found.state_map.values() and sorted(found.state_map) == list(range(len(load_rm(target).states)))
+
+
+def test_paired_source_of_an_unpaired_target():
+    with pytest.raises(NRTError, match=r"no source task is paired with 'TextSign'; paired targets: \['MiniworldSign', "):
+        paired_source("TextSign")
 
 
 def test_learned_nchain5_potentials_are_close_to_exact():

@@ -3,7 +3,8 @@
 ``make_env(name, **options)`` returns a TorchRL env with its labeler and RM state tracking attached
 (``rm_transforms=False`` leaves them off); ``make_stacked_env(name, table)`` the same with the
 whole stack fused into one transform; ``load_rm(name)`` returns the shipped machine;
-``list_envs()`` the names.
+``list_envs()`` the names; ``load_source(name)`` a shipped source artifact and
+``paired_source(target)`` the name of the source the paper pairs with a target.
 
 Examples:
     >>> rm = load_rm("SparseHalfCheetah")
@@ -11,6 +12,8 @@ Examples:
     (('a', 'c', 'e', 'f', 'g'), (5,))
     >>> load_rm("SignWithTrap").terminal_states
     (3, 4)
+    >>> paired_source("MiniworldSignWithTrap"), paired_source("SparseAnt")
+    ('SignWithTrap', 'NChain-F')
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ __all__ = [
     "machine_names",
     "make_env",
     "make_stacked_env",
+    "paired_source",
     "register",
     "source_names",
 ]
@@ -53,6 +57,17 @@ _MACHINES = {
     "MiniworldSign": "sign.rm",
     "SignWithTrap": "sign_with_trap.rm",
     "MiniworldSignWithTrap": "sign_with_trap.rm",
+}
+
+# target env -> the source task the paper translates its reward from (a shipped source artifact)
+_PAIRED_SOURCES = {
+    "NChain-9": "NChain-5",
+    "SparseHalfCheetah": "NChain-F",
+    "SparseHopper": "NChain-F",
+    "SparseAnt": "NChain-F",
+    "SparseCheetahDMC": "NChain-F",
+    "MiniworldSign": "TextSign",
+    "MiniworldSignWithTrap": "SignWithTrap",
 }
 
 # machine file -> groups of propositions that never hold together (positions on one chain)
@@ -100,6 +115,17 @@ def load_source(name: str) -> SourceArtifact:
         raise NRTError(f"no source artifact is shipped for {name!r}; shipped: {source_names()!r}")
     with resources.as_file(resources.files("torchrl_nrt.envs") / "sources" / f"{name}.json") as path:
         return SourceArtifact.load(path)
+
+
+def paired_source(target: str) -> str:
+    """The shipped source task the paper pairs with target env ``target`` (a name for ``load_source``).
+
+    Raises:
+        NRTError: for a target without a paired source (the message lists the targets that have one).
+    """
+    if target not in _PAIRED_SOURCES:
+        raise NRTError(f"no source task is paired with {target!r}; paired targets: {sorted(_PAIRED_SOURCES)!r}")
+    return _PAIRED_SOURCES[target]
 
 
 for _module in _ENV_MODULES:
