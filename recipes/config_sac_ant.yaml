@@ -23,7 +23,8 @@ nrt:
   gamma: null                # shaping discount γ_R; null: 1 for progress (the agent's γ on cyclic machines), the source's γ for paper
   fraction: 0.5              # progress: the potentials' span as a share of the task reward
   failure: 0.1               # progress: a step the env terminates outside the machine's terminal states
-                             # (a robot falling) pays -failure x the task reward (0: off)
+                             # (a robot falling) or a step into a failing terminal state (the trap) pays
+                             # -failure x the task reward (0: off)
   scale: 1.0                 # factor on the translated potentials
   approximate: false         # allow an approximate machine match when no exact one exists
 

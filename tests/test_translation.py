@@ -481,6 +481,27 @@ def test_failure_penalty_share_of_the_task_reward():
         translate(pots, found, tgt, failure=-0.5)
 
 
+@pytest.mark.parametrize("failure", [0.1, 0.0])
+def test_a_step_into_the_trap_pays_the_failure_penalty(failure):
+    """Failing terminals take φ(u0): the penalty is what makes the trap cost something from the start."""
+    from torchrl_nrt.envs import load_source
+
+    art, tgt = load_source("SignWithTrap"), load_rm("MiniworldSignWithTrap")
+    table = translate(art.potentials, match(art.rm, tgt), tgt, source_gamma=art.gamma, failure=failure)
+    phi, penalty = table.potentials.tolist(), failure * 1000.0
+    assert phi[4] == phi[0] == 0.0 and phi[3] == phi[2] > phi[1] > 0.0  # trap = start, goal = last inner state
+    ends = {tgt.transition_endpoints(t): t for t in range(tgt.num_transitions)}
+
+    def paid(u, v):
+        t = torch.tensor(ends[(u, v)])
+        return float(table.reward(torch.tensor(u), torch.tensor(v), t, torch.tensor(v in (3, 4))))
+
+    for u in (0, 1, 2):  # into the trap: the penalty on top of losing the progress made
+        assert paid(u, 4) == pytest.approx(-penalty - phi[u])
+    assert paid(2, 3) == pytest.approx(phi[3] - phi[2])  # the goal: no penalty (its own 1000 is the env's)
+    assert paid(0, 1) == pytest.approx(phi[1]) and paid(1, 1) == 0.0
+
+
 def test_translate_rejects_bad_options():
     src, tgt = load_rm("NChain-F"), load_rm("SparseAnt")
     pots, found = machine_values(src, 0.9), match(src, tgt)

@@ -27,8 +27,11 @@ milestones (docs/shaping_study.md gives the measurements behind each choice):
   Ant falling over) pays ``−failure ·`` the task reward (``failure=0.1``: −100 against 1000 at
   the goal; :meth:`RewardTable.with_failure_penalty`). The sparse robot tasks drop the env's alive
   reward, and with "keep" a fall costs nothing, so a policy paying a control cost learnt to fall
-  within ~12 steps and never left the first state (Hopper, seed 2). Tasks that never terminate
-  outside the machine's terminal states (HalfCheetah, NChain, Sign) are unaffected;
+  within ~12 steps and never left the first state (Hopper, seed 2). A step into a *failing*
+  terminal state (the trap of MiniworldSignWithTrap: a terminal the task pays nothing for) pays it
+  too, as a constant reward on those edges: failing terminals take the smallest potential,
+  ``φ(u0)``, so without it the trap cost nothing from the start. Tasks that never end outside
+  their accepting states (HalfCheetah, NChain, Sign) are unaffected;
 * γ_R = 1 when the target machine has no cycle between distinct states (the sparse MuJoCo
   chains): passing a checkpoint pays ``φ(u') − φ(u)`` once. A machine with cycles (NChain, where
   the agent can step back) would let an agent with discount γ < 1 earn by going back and forth
@@ -104,7 +107,9 @@ def translate(
         agent_gamma: the learning agent's discount, the ``"progress"`` γ_R on machines with cycles.
         source_gamma: the source's discount, the ``"paper"`` γ_R when ``gamma`` is ``None`` (read
             from ``source`` when it is a :class:`Potentials`).
-        failure: ``"progress"`` only: the failure penalty as a share of the task reward (0: none).
+        failure: ``"progress"`` only: the failure penalty as a share of the task reward (0: none),
+            paid on a step the env terminates outside the machine's terminal states and on a step into a
+            failing terminal state.
 
     Raises:
         RewardTableError: the map names an unknown state, a mapped source state has no potential
@@ -144,9 +149,17 @@ def translate(
     values = {s: scale * v for s, v in values.items()}
     if gamma is None:
         gamma = _progress_gamma(target, agent_gamma)
-    table = RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, "keep")
     penalty = failure * _task_reward(target)
+    coefficients[_into_failing(target), 0] -= penalty
+    table = RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, "keep")
     return table.with_failure_penalty(target, penalty) if penalty > 0 else table
+
+
+def _into_failing(target: RewardMachine) -> torch.Tensor:
+    """``[T]`` bool: the transitions from another state into a failing terminal state (a trap)."""
+    kinds = state_kinds(target)
+    ends = [target.transition_endpoints(t) for t in range(target.num_transitions)]
+    return torch.tensor([a != b and kinds[b] == "failing" for a, b in ends], dtype=torch.bool)
 
 
 def _task_reward(target: RewardMachine) -> float:
