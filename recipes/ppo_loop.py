@@ -1,8 +1,9 @@
 """The PPO training loop shared by ``ppo_ant.py`` and ``ppo_sign.py`` (TorchRL's MuJoCo PPO recipe shape).
 
-GAE, ``ClipPPOLoss`` (advantages normalised per mini-batch unless ``loss.normalize_advantage`` is off), Adam with linear LR decay, the collector of
-``collector.backend``, periodic deterministic evaluation (success rate and task return),
-checkpoints it can resume from, the logger, ``results.jsonl`` and the learning curve.
+GAE, ``ClipPPOLoss`` (advantages normalised per mini-batch unless ``loss.normalize_advantage`` is
+off), Adam with linear LR decay, the collector of ``collector.backend``, periodic deterministic
+evaluation (success rate and task return), checkpoints it can resume from, the logger,
+``results.jsonl`` and the learning curve.
 """
 
 from __future__ import annotations
