@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from torchrl_nrt import RewardMachine
-from torchrl_nrt.envs import load_rm, make_env, paired_source
+from torchrl_nrt.envs import load_rm, load_source, make_env, paired_source
 from torchrl_nrt.errors import NRTError, RewardTableError
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.rm.text_format import Edge
@@ -341,8 +341,6 @@ def test_cli_translate_writes_a_table(tmp_path):
 
 @pytest.mark.parametrize("name", ["NChain-5", "NChain-F", "TextSign", "SignWithTrap"])
 def test_shipped_source_artifacts(name):
-    from torchrl_nrt.envs import load_source
-
     art = load_source(name)
     assert art.rm == load_rm(name)
     assert art.provenance["env"] == name and art.provenance["greedy_return"] > 0
@@ -358,8 +356,6 @@ def test_shipped_source_artifacts(name):
 )
 def test_paired_sources_match_every_target_state(target):
     """The paper's pairs: the paired source's machine matches the target's exactly, no state left unmapped."""
-    from torchrl_nrt.envs import load_source
-
     found = match(load_source(paired_source(target)).rm, load_rm(target))
     assert found.kind in ("isomorphic", "homomorphic")
     assert None not in found.state_map.values() and sorted(found.state_map) == list(range(len(load_rm(target).states)))
@@ -371,8 +367,6 @@ def test_paired_source_of_an_unpaired_target():
 
 
 def test_learned_nchain5_potentials_are_close_to_exact():
-    from torchrl_nrt.envs import load_source
-
     art = load_source("NChain-5")
     exact = ProductValues(make_env("NChain-5", max_steps=100), 0.9).potentials().as_dict()
     for s in range(5):
@@ -484,8 +478,6 @@ def test_failure_penalty_share_of_the_task_reward():
 @pytest.mark.parametrize("failure", [0.1, 0.0])
 def test_a_step_into_the_trap_pays_the_failure_penalty(failure):
     """Failing terminals take φ(u0): the penalty is what makes the trap cost something from the start."""
-    from torchrl_nrt.envs import load_source
-
     art, tgt = load_source("SignWithTrap"), load_rm("MiniworldSignWithTrap")
     table = translate(art.potentials, match(art.rm, tgt), tgt, source_gamma=art.gamma, failure=failure)
     phi, penalty = table.potentials.tolist(), failure * 1000.0
