@@ -22,6 +22,8 @@ nrt:
   failure: 0.1               # progress: a step the env terminates outside the machine's terminal states
                              # (a robot falling) or a step into a failing terminal state (the trap) pays
                              # -failure x the task reward (0: off)
+  terminal_potential: null   # keep: an episode's end keeps φ(u') | zero: φ = 0 on termination (Eq. 7);
+                             # null: keep for progress, zero for paper
   scale: 1.0                 # factor on the translated potentials
   approximate: false         # allow an approximate machine match when no exact one exists
 

@@ -72,6 +72,7 @@ def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
         shaping=nrt.shaping,
         fraction=nrt.fraction,
         failure=nrt.failure,
+        terminal_potential=nrt.terminal_potential,
         agent_gamma=cfg.loss.gamma,
         source_gamma=artifact.gamma,
     )
@@ -80,6 +81,7 @@ def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
         "gamma_R": table.gamma,
         "potentials": table.potentials.tolist(),
         "failure_penalty": table.failure_penalty,
+        "terminal_potential": table.terminal_potential,
     }
     return table, facts
 
@@ -90,7 +92,8 @@ def maybe_translate(cfg: Config, used: bool) -> RewardTable | None:
         return None
     table, facts = translated_table(cfg)
     print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
-    print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}, failure penalty {facts['failure_penalty']}")
+    print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}, failure penalty {facts['failure_penalty']}, "
+          f"terminal potential {facts['terminal_potential']!r}")
     return table
 
 

@@ -191,6 +191,21 @@ def test_ppo_ant_paper_shaping_and_tag_smoke(tmp_path):
     assert json.loads(rows[0])["variant"] == "ppo-nrt-reward/paper"
 
 
+def test_translated_table_takes_the_study_knobs(monkeypatch):
+    """``nrt.fraction``, ``nrt.failure`` and ``nrt.terminal_potential`` reach the table the recipes train on."""
+    monkeypatch.syspath_prepend(str(RECIPES))
+    from utils_common import load_config
+    from utils_ppo import VARIANTS, translated_table
+
+    knobs = ["nrt.fraction=0.2", "nrt.failure=0", "nrt.terminal_potential=zero"]
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHalfCheetah", *knobs], VARIANTS)
+    table, facts = translated_table(cfg)
+    assert facts["potentials"][0] == 0.0 and facts["potentials"][4] == pytest.approx(200.0)
+    assert table.failure_penalty == 0.0 and facts["terminal_potential"] == "zero" and table.gamma == 1.0
+    default, facts = translated_table(load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHalfCheetah"], VARIANTS))
+    assert facts["terminal_potential"] == "keep" and default.failure_penalty == 100.0
+
+
 def test_summarize_results_reports_first_success_and_later_drops(tmp_path):
     def row(frames, success, seed=0, variant="dqn"):
         return {"task": "NChain-9", "variant": variant, "seed": seed, "frames": frames,

@@ -337,6 +337,12 @@ def test_cli_translate_writes_a_table(tmp_path):
     table = RewardTable.from_json(json.loads(out.read_text()))
     assert table.potentials.tolist()[0] == 0.0 and table.potentials[4].item() == pytest.approx(0.2 * 1000.0)
     assert table.gamma == 1.0 and table.terminal_potential == "keep"
+    assert table.failure_penalty == pytest.approx(100.0)
+    args = ("translate", "--source", str(art), "--target", machine_file("SparseHopper"), "-o", str(out))
+    result = nrt(*args, "--failure", "0", "--terminal-potential", "zero")
+    assert result.returncode == 0, result.stderr
+    table = RewardTable.from_json(json.loads(out.read_text()))
+    assert table.failure_penalty == 0.0 and table.terminal_potential == "zero" and table.gamma == 1.0
 
 
 @pytest.mark.parametrize("name", ["NChain-5", "NChain-F", "TextSign", "SignWithTrap"])
@@ -463,6 +469,31 @@ def test_progress_shaping_sums_to_the_progress_made_even_on_termination():
         assert total == pytest.approx(progress - (100.0 if fell else 0.0), abs=1e-3)
         assert progress >= 0.0
     assert table.failure_penalty == 100.0
+
+
+def test_progress_shaping_with_a_zero_terminal_potential_takes_the_progress_back_on_termination():
+    """``terminal_potential="zero"`` under progress shaping: an ended episode's shaping sums to −φ(u0) = 0."""
+    src, tgt = load_rm("NChain-F"), load_rm("SparseHalfCheetah")
+    pots, found = machine_values(src, 0.9), match(src, tgt)
+    kept = translate(pots, found, tgt)
+    table = translate(pots, found, tgt, terminal_potential="zero")
+    assert table.terminal_potential == "zero" and table.gamma == 1.0
+    assert torch.equal(table.potentials, kept.potentials)  # only the end differs
+    compiled = tgt.compile()
+    u = torch.tensor(tgt.initial_index)
+    totals = {"zero": 0.0, "keep": 0.0}
+    for prop in ["c", "e", "f", "g", "a"]:  # the checkpoints in order, then the goal
+        labels = torch.tensor([p == prop for p in tgt.propositions])
+        u_next, t = compiled.step(u, labels)
+        done = torch.tensor(bool(compiled.terminal[u_next]))
+        for name, tab in (("zero", table), ("keep", kept)):
+            totals[name] += float(tab.reward(u, u_next, t, done, control=torch.tensor(0.0)))
+        u = u_next
+    assert bool(compiled.terminal[u])
+    assert totals["zero"] == pytest.approx(0.0, abs=1e-3)  # progress paid on the way, all taken back at the goal
+    assert totals["keep"] == pytest.approx(500.0, abs=1e-3)  # fraction 0.5 x 1000 kept
+    with pytest.raises(RewardTableError, match=r"terminal_potential must be one of \('zero', 'keep'\) or None, got 'drop'"):
+        translate(pots, found, tgt, terminal_potential="drop")
 
 
 def test_failure_penalty_share_of_the_task_reward():

@@ -5,7 +5,8 @@ Usage::
     nrt check FILE [--strict] [--json] [--propositions a,b,c] [--exclusive a,c ...]
     nrt draw FILE -o OUT.png [--match TARGET [--approximate]]
     nrt match SOURCE TARGET [--json] [--approximate]
-    nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--shaping auto|progress|paper] [--gamma G] [--scale S] [--fraction F] [--approximate]
+    nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--shaping auto|progress|paper] [--gamma G]
+                  [--scale S] [--fraction F] [--failure P] [--terminal-potential keep|zero] [--approximate]
     nrt generate --env-description FILE --base-url URL --model NAME -o OUT_DIR [--key NAME[:SIZE][=TEXT] ...]
                  [--env ENV] [--name NAME] [--max-attempts N] [--dry-run] [--api-key-env VAR] [--timeout S]
 
@@ -90,6 +91,14 @@ def build_parser() -> argparse.ArgumentParser:
     trans.add_argument("--gamma", type=float, default=None, help="shaping discount (default: 1 for progress, the source's for paper)")
     trans.add_argument("--scale", type=float, default=1.0, help="factor on the translated potentials")
     trans.add_argument("--fraction", type=float, default=0.5, help="progress: the potentials' span as a share of the task reward")
+    trans.add_argument(
+        "--failure", type=float, default=0.1,
+        help="progress: the failure penalty as a share of the task reward (a fall, a step into a trap; 0: none)"
+    )
+    trans.add_argument(
+        "--terminal-potential", choices=("keep", "zero"), default=None,
+        help="keep: an episode's end keeps φ(u'); zero: φ = 0 on termination (Eq. 7); default: keep for progress, zero for paper"
+    )
     trans.add_argument("--agent-gamma", type=float, default=None, help="progress: the learner's discount (γ_R on machines with cycles)")
     trans.add_argument("--approximate", action="store_true", help="fall back to an approximate map")
     _generate_args(sub.add_parser("generate", help="generate a machine and its labeler with a language model"))
@@ -193,7 +202,14 @@ def _translate(args: argparse.Namespace) -> int:
     artifact = SourceArtifact.load(args.source)
     target = _read(args.target)
     found = match(artifact.rm, target, approximate=args.approximate)
-    options = {"gamma": args.gamma, "scale": args.scale, "shaping": args.shaping, "fraction": args.fraction}
+    options = {
+        "gamma": args.gamma,
+        "scale": args.scale,
+        "shaping": args.shaping,
+        "fraction": args.fraction,
+        "failure": args.failure,
+        "terminal_potential": args.terminal_potential,
+    }
     table = translate(
         artifact.potentials, found, target, agent_gamma=args.agent_gamma, source_gamma=artifact.gamma, **options
     )

@@ -22,7 +22,7 @@ milestones (docs/shaping_study.md gives the measurements behind each choice):
 * scale: the potentials span ``fraction ·`` the target machine's largest constant edge reward
   (the task reward, e.g. 1000 at the goal), times ``scale``;
 * ``terminal_potential="keep"``: an episode ends (goal, failure, truncation) without taking the
-  progress back;
+  progress back (``terminal_potential="zero"``, Eq. 7's, takes it back on termination);
 * failure penalty: a step the env terminates outside the machine's terminal states (Hopper or
   Ant falling over) pays ``−failure ·`` the task reward (``failure=0.1``: −100 against 1000 at
   the goal; :meth:`RewardTable.with_failure_penalty`). The sparse robot tasks drop the env's alive
@@ -69,7 +69,7 @@ import torch
 
 from torchrl_nrt.errors import RewardTableError
 from torchrl_nrt.rm.machine import RewardMachine
-from torchrl_nrt.rm.reward_table import RewardTable
+from torchrl_nrt.rm.reward_table import TERMINAL_POTENTIALS, RewardTable
 from torchrl_nrt.translation.matching import RMMatch, state_kinds, transition_graph
 from torchrl_nrt.translation.potentials import Potentials
 
@@ -90,6 +90,7 @@ def translate(
     agent_gamma: float | None = None,
     source_gamma: float | None = None,
     failure: float = 0.1,
+    terminal_potential: str | None = None,
 ) -> RewardTable:
     """The target's reward table from source potentials through ``matched`` (Eq. 7, Eq. 9).
 
@@ -110,12 +111,15 @@ def translate(
         failure: ``"progress"`` only: the failure penalty as a share of the task reward (0: none),
             paid on a step the env terminates outside the machine's terminal states and on a step into a
             failing terminal state.
+        terminal_potential: ``"keep"`` (φ(u') also on termination) or ``"zero"`` (φ = 0 on termination,
+            Eq. 7); ``None``: ``"keep"`` for ``"progress"``, ``"zero"`` for ``"paper"``.
 
     Raises:
         RewardTableError: the map names an unknown state, a mapped source state has no potential
             (never visited by the source agent), ``scale`` or ``fraction`` is not finite, ``shaping``
             is unknown, ``"paper"`` is asked for without ``gamma``, ``"progress"`` on a machine with
-            cycles gets neither ``gamma`` nor ``agent_gamma``, or ``failure`` is negative or not finite.
+            cycles gets neither ``gamma`` nor ``agent_gamma``, ``failure`` is negative or not finite, or
+            ``terminal_potential`` is not one of ``"keep"`` and ``"zero"``.
     """
     phi = source.as_dict() if isinstance(source, Potentials) else dict(source)
     if shaping not in SHAPINGS:
@@ -126,6 +130,10 @@ def translate(
         raise RewardTableError(f"fraction must be a positive number, got {fraction!r}")
     if not (math.isfinite(failure) and failure >= 0):
         raise RewardTableError(f"failure must be a finite number >= 0, got {failure!r}")
+    if terminal_potential is not None and terminal_potential not in TERMINAL_POTENTIALS:
+        raise RewardTableError(
+            f"terminal_potential must be one of {TERMINAL_POTENTIALS!r} or None, got {terminal_potential!r}"
+        )
     if shaping == "auto":
         shaping = "progress" if nx.is_directed_acyclic_graph(transition_graph(target)) else "paper"
     if shaping == "paper" and gamma is None:
@@ -144,14 +152,15 @@ def translate(
     coefficients = torch.where(shaping_mask.unsqueeze(-1), torch.zeros_like(own), own)
     if shaping == "paper":
         values = {s: scale * v for s, v in raw.items()}
-        return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), float(gamma), "zero")  # type: ignore[arg-type]
+        kept = terminal_potential or "zero"
+        return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), float(gamma), kept)  # type: ignore[arg-type]
     values = _progress_potentials(raw, target, fraction)
     values = {s: scale * v for s, v in values.items()}
     if gamma is None:
         gamma = _progress_gamma(target, agent_gamma)
     penalty = failure * _task_reward(target)
     coefficients[_into_failing(target), 0] -= penalty
-    table = RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, "keep")
+    table = RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, terminal_potential or "keep")
     return table.with_failure_penalty(target, penalty) if penalty > 0 else table
 
 
