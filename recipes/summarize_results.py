@@ -1,8 +1,9 @@
 """Markdown table of runs in ``docs/results/results.json``: frames to first reach a success level, and after.
 
 One line per (task, variant, seed): the last frame count, the first evaluation at ≥ 0.5 and ≥ 0.8
-success, the lowest success after the first ≥ 0.8, the share of later evaluations ≥ 0.5, and the
-final success and return — the figures the tables of ``docs/results/README.md`` quote.
+success, the lowest success after the first ≥ 0.8, the share of later evaluations ≥ 0.5, the
+final success and return, and the best success with the first evaluation that reached it — the
+figures the tables of ``docs/results/README.md`` quote.
 
 Run::
 
@@ -23,13 +24,19 @@ from plot_results import read_rows  # noqa: E402
 DEFAULT = Path(__file__).resolve().parent.parent / "docs" / "results" / "results.json"
 HEADER = (
     "| variant | seed | frames | first ≥ 0.5 | first ≥ 0.8 | lowest after first ≥ 0.8 | later evaluations ≥ 0.5 "
-    "| final success | final return |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+    "| final success | final return | best (first at) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
 )
 
 
 def first_at(rows: list[dict], level: float) -> int | None:
     """Index of the first row with success ≥ ``level``."""
     return next((i for i, r in enumerate(rows) if r["eval_success_rate"] >= level), None)
+
+
+def best(rows: list[dict]) -> str:
+    """The best success and the frames of the first evaluation that reached it (only the level when 0)."""
+    top = max(r["eval_success_rate"] for r in rows)
+    return f"{top:.1f} ({rows[first_at(rows, top)]['frames']:,})" if top > 0 else f"{top:.1f}"
 
 
 def line(variant: str, seed: int, rows: list[dict]) -> str:
@@ -48,6 +55,7 @@ def line(variant: str, seed: int, rows: list[dict]) -> str:
         share,
         f"{rows[-1]['eval_success_rate']:.1f}",
         f"{rows[-1]['eval_return']:.3g}",
+        best(rows),
     ]
     return "| " + " | ".join(cells) + " |"
 

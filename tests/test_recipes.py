@@ -221,8 +221,8 @@ def test_summarize_results_reports_first_success_and_later_drops(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
-    assert lines[2] == "| dqn | 0 | 5,000 | 2,000 | 3,000 | 0.2 | 0.67 | 1.0 | 0.9 |"
-    assert lines[3] == "| dqn | 1 | 2,000 | never | never | — | — | 0.0 | 0 |"
+    assert lines[2] == "| dqn | 0 | 5,000 | 2,000 | 3,000 | 0.2 | 0.67 | 1.0 | 0.9 | 1.0 (5,000) |"
+    assert lines[3] == "| dqn | 1 | 2,000 | never | never | — | — | 0.0 | 0 | 0.0 |"
     assert len(lines) == 4  # the other variant is left out
     missing = subprocess.run(
         [sys.executable, str(RECIPES / "summarize_results.py"), "--results", str(path), "--task", "Nope"],
