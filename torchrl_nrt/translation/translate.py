@@ -136,6 +136,7 @@ def translate(
         )
     if shaping == "auto":
         shaping = "progress" if nx.is_directed_acyclic_graph(transition_graph(target)) else "paper"
+    end = terminal_potential or ("zero" if shaping == "paper" else "keep")
     if shaping == "paper" and gamma is None:
         gamma = source_gamma if source_gamma is not None else getattr(source, "gamma", None)
         if gamma is None:
@@ -152,15 +153,14 @@ def translate(
     coefficients = torch.where(shaping_mask.unsqueeze(-1), torch.zeros_like(own), own)
     if shaping == "paper":
         values = {s: scale * v for s, v in raw.items()}
-        kept = terminal_potential or "zero"
-        return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), float(gamma), kept)  # type: ignore[arg-type]
+        return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), float(gamma), end)  # type: ignore[arg-type]
     values = _progress_potentials(raw, target, fraction)
     values = {s: scale * v for s, v in values.items()}
     if gamma is None:
         gamma = _progress_gamma(target, agent_gamma)
     penalty = failure * _task_reward(target)
     coefficients[_into_failing(target), 0] -= penalty
-    table = RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, terminal_potential or "keep")
+    table = RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, end)
     return table.with_failure_penalty(target, penalty) if penalty > 0 else table
 
 
