@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
+from torchrl_nrt.rm.reward_table import TERMINAL_POTENTIALS
 
 if TYPE_CHECKING:
     from torchrl_nrt.generation import Task
@@ -96,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="progress: the failure penalty as a share of the task reward (a fall, a step into a trap; 0: none)"
     )
     trans.add_argument(
-        "--terminal-potential", choices=("keep", "zero"), default=None,
+        "--terminal-potential", choices=TERMINAL_POTENTIALS, default=None,
         help="keep: an episode's end keeps φ(u'); zero: φ = 0 on termination (Eq. 7); default: keep for progress, zero for paper"
     )
     trans.add_argument("--agent-gamma", type=float, default=None, help="progress: the learner's discount (γ_R on machines with cycles)")
