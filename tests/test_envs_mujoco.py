@@ -119,3 +119,36 @@ def test_a_fall_pays_the_translated_failure_penalty():
         torch.testing.assert_close(extra, expected)
     finally:
         env.close()
+
+
+def test_vector_copies_step_like_single_envs_and_reset_alone():
+    """Copy i of ``num_envs=2, seed=0`` follows the single env of seed i under the same actions, to its first end."""
+    batched = make_env("SparseHopper", num_envs=2, seed=0)
+    singles = [make_env("SparseHopper", seed=i) for i in range(2)]
+    try:
+        check_env_specs(batched, break_when_any_done="both")
+        batched.set_seed(0)
+        torch.manual_seed(0)
+        actions = batched.full_action_spec["action"].rand((200,)).transpose(0, 1)  # [2, 200]
+        steps = iter(range(200))
+
+        def play(td):
+            return td.set("action", actions[:, next(steps)])
+
+        data = batched.rollout(200, play, break_when_any_done=False)
+        done = data["next", "done"].squeeze(-1)
+        assert done.any(-1).all(), "a random Hopper falls within 200 steps"
+        for i, env in enumerate(singles):
+            end = int(done[i].nonzero()[0])
+            own = iter(actions[i, : end + 1])
+            alone = env.rollout(end + 1, lambda td: td.set("action", next(own)))
+            torch.testing.assert_close(data["next", "observation"][i, : end + 1], alone["next", "observation"])
+            assert data["next", "rm_state"][i, : end + 1].tolist() == alone["next", "rm_state"].tolist()
+            if end + 1 < 200:  # the finished copy restarts from the initial RM state, the other goes on
+                assert data["rm_state"][i, end + 1].item() == 0
+                restart = data["observation"][i, end + 1] - data["observation"][i, 0]
+                assert restart.abs().max() < 0.05  # back at the reset pose (reset noise is 5e-3)
+    finally:
+        batched.close()
+        for env in singles:
+            env.close()

@@ -20,12 +20,22 @@ Hopper's first checkpoint sits inside random reach (0.15, 0.5, 1, 1.75; goal 2.5
 success at 154k frames (seed 0). The DMC cheetah keeps A.3's positions (not measured). Every
 position is an option.
 
+``num_envs`` > 1 runs that many copies of the task in the calling process (gymnasium's
+``SyncVectorEnv`` with its auto-reset off, so TorchRL resets each finished copy on its own;
+dm-control's cheetah through TorchRL's ``SerialEnv``): the env's batch size is ``[num_envs]`` and
+every entry, the RM state included, gains that leading dim. ``num_workers`` > 1 runs worker
+processes instead (TorchRL's ``ParallelEnv``).
+
 Examples:
     >>> from torchrl_nrt.envs import make_env
     >>> env = make_env("SparseHalfCheetah")
     >>> sorted(k for k in env.observation_spec.keys() if isinstance(k, str))
     ['observation', 'reward_ctrl', 'rm_labels', 'rm_state', 'rm_transition', 'x_position']
     >>> env.close()
+    >>> batched = make_env("SparseAnt", num_envs=2)
+    >>> batched.batch_size, batched.rollout(3)["next", "rm_state"].shape
+    (torch.Size([2]), torch.Size([2, 3]))
+    >>> batched.close()
 """
 
 from __future__ import annotations
@@ -37,7 +47,7 @@ from typing import Any
 import numpy as np
 import torch
 from torchrl.data import Unbounded
-from torchrl.envs import CatTensors, EnvBase, GymEnv, ParallelEnv, TransformedEnv
+from torchrl.envs import CatTensors, EnvBase, GymEnv, GymWrapper, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.libs.dm_control import DMControlEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 
@@ -74,15 +84,27 @@ def checkpoint_conditions(checkpoints: Sequence[float], goal: float) -> dict[str
     return {p: {"key": "x_position", "op": ">", "value": x} for p, x in zip(CHECKPOINT_PROPOSITIONS, [*points, goal])}
 
 
-def _info_reader() -> default_info_dict_reader:
+def _info_reader(shape: tuple[int, ...] = ()) -> default_info_dict_reader:
     return default_info_dict_reader(
-        ["x_position", "reward_ctrl"], spec=[Unbounded((), dtype=torch.float64), Unbounded((), dtype=torch.float32)]
+        ["x_position", "reward_ctrl"],
+        spec=[Unbounded(shape, dtype=torch.float64), Unbounded(shape, dtype=torch.float32)],
     )
 
 
-def _gym_env(env_id: str, max_steps: int, device: Any) -> EnvBase:
-    env = GymEnv(env_id, device=device, max_episode_steps=max_steps)
-    env.set_info_dict_reader(_info_reader())
+def _gym_env(env_id: str, max_steps: int, device: Any, num_envs: int = 1) -> EnvBase:
+    if num_envs == 1:
+        env = GymEnv(env_id, device=device, max_episode_steps=max_steps)
+        env.set_info_dict_reader(_info_reader())
+        return env
+    import gymnasium
+
+    # in-process vector env; with auto-reset disabled TorchRL resets the finished envs itself
+    vector = gymnasium.vector.SyncVectorEnv(
+        [functools.partial(gymnasium.make, env_id, max_episode_steps=max_steps)] * num_envs,
+        autoreset_mode=gymnasium.vector.AutoresetMode.DISABLED,
+    )
+    env = GymWrapper(vector, device=device)
+    env.set_info_dict_reader(_info_reader((num_envs,)))
     return env
 
 
@@ -108,10 +130,12 @@ def _dmc_env(max_steps: int, device: Any) -> EnvBase:
     return TransformedEnv(env, CatTensors(["position", "velocity"], "observation", del_keys=False))
 
 
-def _base(name: str, max_steps: int, device: Any) -> EnvBase:
+def _base(name: str, max_steps: int, device: Any, num_envs: int = 1) -> EnvBase:
     if name == "SparseCheetahDMC":
-        return _dmc_env(max_steps, device)
-    return _gym_env(DEFAULTS[name][0], max_steps, device)
+        if num_envs == 1:
+            return _dmc_env(max_steps, device)
+        return SerialEnv(num_envs, functools.partial(_dmc_env, max_steps, device))
+    return _gym_env(DEFAULTS[name][0], max_steps, device, num_envs)
 
 
 def _build(
@@ -122,6 +146,7 @@ def _build(
     goal_reward: float = 1000.0,
     control_penalty: bool = True,
     max_steps: int = 1000,
+    num_envs: int = 1,
     num_workers: int = 1,
     seed: int | None = None,
     device: Any = None,
@@ -131,9 +156,11 @@ def _build(
     _, default_points, default_goal = DEFAULTS[name]
     goal = default_goal if goal is None else float(goal)
     conditions = checkpoint_conditions(default_points if checkpoints is None else checkpoints, goal)
-    if max_steps < 1 or num_workers < 1:
-        raise NRTError(f"max_steps and num_workers must be positive, got {max_steps!r} and {num_workers!r}")
-    factory = functools.partial(_base, name, max_steps, device)
+    if max_steps < 1 or num_envs < 1 or num_workers < 1:
+        raise NRTError(
+            f"max_steps, num_envs and num_workers must be positive, got {max_steps!r}, {num_envs!r} and {num_workers!r}"
+        )
+    factory = functools.partial(_base, name, max_steps, device, num_envs)
     base = factory() if num_workers == 1 else ParallelEnv(num_workers, factory)
     sparse = SparseGoalReward(goal, goal_reward=goal_reward, control_key="reward_ctrl" if control_penalty else None)
     env = base if isinstance(base, TransformedEnv) else TransformedEnv(base)
