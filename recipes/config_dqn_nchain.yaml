@@ -4,6 +4,7 @@
 
 variant: dqn-nrt-reward      # dqn (the task's reward only) | dqn-nrt-reward (reward + translated δ, Eq. 3)
 seed: 0                      # torch seed (the chain's dynamics are deterministic)
+threads: 1                   # torch intra-op threads (null: torch's default); 1 is the fastest measured here (docs/benchmarks.md)
 
 env:
   name: NChain-9             # the target: NChain-9 (or NChain-5, the source task itself)

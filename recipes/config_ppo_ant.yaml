@@ -4,10 +4,13 @@
 
 variant: ppo-nrt-reward      # ppo | ppo-rm | ppo-nrt-reward | ppo-nrt-rm-reward (the paper's ablation)
 seed: 0                      # torch and env seed
+threads: 1                   # torch intra-op threads (null: torch's default); 1 is the fastest measured here (docs/benchmarks.md)
+compile: true                # torch.compile the loss's forward and backward, and the collector's policy (compiled in the first iteration)
 
 env:
   name: SparseAnt            # SparseAnt | SparseHalfCheetah | SparseHopper | SparseCheetahDMC
   max_steps: 1000            # episode limit (truncation)
+  num_envs: 8                # copies of the task stepped together in one process (frames_per_batch / num_envs steps each)
   control_penalty: true      # add the control cost to the sparse reward every step
   checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7); else four
                              # x positions, e.g. [2,4,6,8] for the paper's A.3 spacing
@@ -59,8 +62,9 @@ model:
   hidden: [64, 64]           # MLP sizes of actor and critic (tanh)
 
 eval:
-  interval: 51200            # frames between evaluations
-  episodes: 3                # deterministic evaluation episodes each time
+  first: 10240               # frames before the first evaluation (an early readout)
+  interval: 51200            # frames between evaluations after it
+  episodes: 10               # deterministic evaluation episodes each time (played at once, one env copy each)
   sampled_episodes: 0        # >0: also that many episodes with actions sampled from the policy (eval/sampled_*)
   only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
                              # and writes <run dir>/evaluation.json

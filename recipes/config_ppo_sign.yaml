@@ -4,6 +4,8 @@
 
 variant: ppo-nrt-reward      # ppo | ppo-rm | ppo-nrt-reward | ppo-nrt-rm-reward | naive-shaping (+10 per object, Fig. 11)
 seed: 0                      # torch and env seed
+threads: null                # torch intra-op threads (null: torch's default, which the CNN uses)
+compile: false               # torch.compile the loss's forward and backward, and the collector's policy
 
 env:
   name: MiniworldSign        # MiniworldSign | MiniworldSignWithTrap (needs a display: run under xvfb-run -a)
@@ -57,7 +59,8 @@ model:
   hidden: 256                # the layer after the CNN (the one-hot RM state joins here for ppo-rm variants)
 
 eval:
-  interval: 20480            # frames between evaluations
+  first: 20480               # frames before the first evaluation
+  interval: 20480            # frames between evaluations after it
   episodes: 3                # deterministic evaluation episodes each time
   sampled_episodes: 10       # >0: also that many episodes with actions sampled from the policy (eval/sampled_*);
                              # here the informative figure early on: a young agent's deterministic policy repeats one

@@ -28,7 +28,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from offpolicy_loop import train_offpolicy  # noqa: E402
-from utils_common import load_config, make_run_dir  # noqa: E402
+from utils_common import load_config, make_run_dir, setup_torch  # noqa: E402
 from utils_dqn import (  # noqa: E402  (the recipe's own helpers, next to this file)
     DQN_VARIANTS,
     evaluate_batched,
@@ -43,7 +43,7 @@ CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, DQN_VARIANTS)
-    torch.manual_seed(cfg.seed)
+    setup_torch(cfg)
     exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation

@@ -105,6 +105,7 @@ def train_offpolicy(
         metrics.update(batch_metrics() if batch_metrics is not None else {})
         metrics["train/updates"] = updates
         metrics["time/fps"] = (frames - start_frames) / max(time.time() - start, 1e-6)
+        metrics["time/elapsed"] = time.time() - start
         metrics["rm/coverage"] = float(visited.float().mean())
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluate())

@@ -25,34 +25,130 @@ import sys
 from pathlib import Path
 
 import torch
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ppo_loop import train_ppo  # noqa: E402  (the recipe's own helpers, next to this file)
-from utils_common import load_config, make_run_dir  # noqa: E402
-from utils_ppo import accepting_indices, maybe_translate, target_machine, uses_translation  # noqa: E402
-from utils_sign import VARIANTS, make_sign_env, make_sign_models  # noqa: E402
+import tqdm
+from plot_results import plot_runs
+from utils_common import (
+    Progress,
+    append_result,
+    evaluate_checkpoint,
+    load_checkpoint,
+    load_config,
+    make_collector,
+    make_logger,
+    make_run_dir,
+    result_row,
+    results_file,
+    save_checkpoint,
+    setup_torch,
+)
+from utils_ppo import (
+    accepting_indices,
+    evaluation,
+    make_ppo_loss,
+    make_update,
+    maybe_translate,
+    target_machine,
+    train_metrics,
+    uses_translation,
+)
+from utils_sign import VARIANTS, make_sign_env, make_sign_models
 
 CONFIG = Path(__file__).resolve().parent / "config_ppo_sign.yaml"
 
 
-def main(argv: list[str]) -> None:
+def main(argv: list[str]) -> dict[str, float]:
     cfg = load_config(CONFIG, argv, VARIANTS)
-    torch.manual_seed(cfg.seed)
+    setup_torch(cfg)
     exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation
     table = maybe_translate(cfg, uses_translation(cfg.variant))
-
-    # ---------------------------------------------------------------- envs
-    make_train_env = functools.partial(make_sign_env, cfg, table, cfg.seed)
-    train_env = make_train_env()
-    eval_env = make_sign_env(cfg, table, cfg.seed + 10_000)
+    reward_key = "shaped_reward" if table is not None else "reward"  # what the agent is trained on
     accepting = accepting_indices(cfg)
     num_states = len(target_machine(cfg)[0].states)
 
-    # ---------------------------------------------------------------- models, then the PPO loop (ppo_loop.train_ppo)
+    # ---------------------------------------------------------------- envs (Miniworld renders one env per process)
+    train_env = make_sign_env(cfg, table, cfg.seed)
+    eval_env = make_sign_env(cfg, table, cfg.seed + 10_000)
+
+    # ---------------------------------------------------------------- models, loss, optimiser
     actor, critic = make_sign_models(cfg, train_env)
-    train_ppo(cfg, run_dir, exp_name, make_train_env, train_env, eval_env, actor, critic, table, accepting, num_states)
+    loss_module, advantage = make_ppo_loss(cfg, actor, critic)
+    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=1e-5, fused=True)
+    update = make_update(loss_module, optim, cfg.optim.max_grad_norm, compile=cfg.compile)
+
+    frames = 0
+    if cfg.checkpoint.resume:
+        frames, _ = load_checkpoint(cfg.checkpoint.resume, {"loss": loss_module, "optim": optim})
+        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames")
+    if cfg.eval.only:
+        return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, actor, accepting))
+
+    # ---------------------------------------------------------------- collector, logger, schedule
+    remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
+    make_train_env = functools.partial(make_sign_env, cfg, table, cfg.seed)
+    collector = make_collector(
+        cfg, make_train_env, train_env, actor, compile_policy=cfg.compile,
+        frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
+    )  # fmt: skip
+    logger = make_logger(cfg, run_dir, exp_name)
+    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
+    curve = run_dir / "learning_curve.png"
+    progress = Progress(cfg.collector.total_frames, frames, {"results": results, "curve": curve, "checkpoint": run_dir / "checkpoint.pt"})
+    mini_batches = cfg.collector.frames_per_batch // cfg.loss.mini_batch_size
+    total_updates = cfg.collector.total_frames // cfg.collector.frames_per_batch * cfg.loss.ppo_epochs * mini_batches
+    updates = frames // cfg.collector.frames_per_batch * cfg.loss.ppo_epochs * mini_batches  # a resumed run goes on
+    next_eval = cfg.eval.first if frames < cfg.eval.first else (frames // cfg.eval.interval + 1) * cfg.eval.interval
+    next_ckpt = frames + (cfg.checkpoint.every or remaining + 1)
+    visited = torch.zeros(num_states, dtype=torch.bool)
+    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
+
+    # ---------------------------------------------------------------- training loop
+    for data in collector:
+        frames += data.numel()
+        metrics = train_metrics(data, num_states, accepting, table is not None)
+        visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
+        data["next", "train_reward"] = data["next", reward_key] * cfg.loss.reward_scale
+        for _ in range(cfg.loss.ppo_epochs):
+            with torch.no_grad():
+                advantage(data)
+            flat = data.select(*loss_module.in_keys, "advantage", "value_target", strict=False).reshape(-1)
+            for index in torch.randperm(flat.numel())[: mini_batches * cfg.loss.mini_batch_size].split(cfg.loss.mini_batch_size):
+                losses = update(flat[index])
+                updates += 1
+                if cfg.optim.anneal_lr:  # linear decay to 0 over the whole run
+                    for group in optim.param_groups:
+                        group["lr"] = cfg.optim.lr * max(0.0, 1 - updates / max(total_updates, 1))
+        collector.update_policy_weights_()
+
+        metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_")})
+        metrics.update({"train/lr": optim.param_groups[0]["lr"], "rm/coverage": float(visited.float().mean())})
+        metrics.update({"time/fps": progress.fps(frames), "time/elapsed": progress.elapsed()})
+        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
+            metrics.update(evaluation(cfg, eval_env, actor, accepting))
+            append_result(results, result_row(cfg, frames, metrics))
+            tqdm.tqdm.write(progress.line(frames, metrics))
+            next_eval = (frames // cfg.eval.interval + 1) * cfg.eval.interval
+        if frames >= next_ckpt:
+            save_checkpoint(run_dir, {"loss": loss_module, "optim": optim}, frames)
+            next_ckpt += cfg.checkpoint.every
+        if logger is not None:
+            for key, value in metrics.items():
+                logger.log_scalar(key, value, step=frames)
+        bar.update(data.numel())
+        bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"))
+    bar.close()
+    collector.shutdown()
+
+    # ---------------------------------------------------------------- final evaluation, checkpoint, curve
+    final = evaluation(cfg, eval_env, actor, accepting)
+    append_result(results, result_row(cfg, frames, final))
+    save_checkpoint(run_dir, {"loss": loss_module, "optim": optim}, frames)
+    plot_runs([results], curve, title=exp_name)
+    print(progress.line(frames, final))
+    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.1f} after {frames} frames")
+    print(f"results: {results}; curve: {curve}")
+    return final
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from offpolicy_loop import train_offpolicy  # noqa: E402
-from utils_common import load_config, make_run_dir  # noqa: E402
+from utils_common import load_config, make_run_dir, setup_torch  # noqa: E402
 from utils_dqn import uses_translation  # noqa: E402
 from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
     accepting_indices,
@@ -43,7 +43,7 @@ CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
 
 def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv, SAC_VARIANTS)
-    torch.manual_seed(cfg.seed)
+    setup_torch(cfg)
     exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import datetime
 import json
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -54,6 +56,46 @@ def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -
     if cfg["eval"].get("only") and not cfg["checkpoint"]["resume"]:
         raise SystemExit("eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH")
     return Config(cfg)
+
+
+def setup_torch(cfg: Config) -> None:
+    """Seeds torch with ``seed`` and sets its intra-op threads to ``threads`` (torch's own default when null)."""
+    torch.manual_seed(cfg.seed)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+
+
+class Progress:
+    """What a run tells the user: where its files go, and at each evaluation the frames, speed and time left.
+
+    Args:
+        total_frames: the run's frame budget.
+        start_frames: frames already done (a resumed run).
+        files: names and paths printed once at the start (results, curve, checkpoint).
+    """
+
+    def __init__(self, total_frames: int, start_frames: int, files: dict[str, Path]) -> None:
+        self.total, self.start_frames, self.started = total_frames, start_frames, time.time()
+        for name, path in files.items():
+            print(f"{name}: {path}", flush=True)
+
+    def fps(self, frames: int) -> float:
+        """Frames per second since the start of training."""
+        return (frames - self.start_frames) / max(time.time() - self.started, 1e-6)
+
+    def elapsed(self) -> float:
+        """Wall seconds since the start of training."""
+        return time.time() - self.started
+
+    def line(self, frames: int, metrics: dict[str, float]) -> str:
+        """One line: frames done, frames/s, the time left at that speed, and the success rates in ``metrics``."""
+        fps = self.fps(frames)
+        left = datetime.timedelta(seconds=round(max(self.total - frames, 0) / max(fps, 1e-6)))
+        parts = [f"{frames}/{self.total} frames", f"{fps:.0f} frames/s", f"time left {left}"]
+        for key, name in (("eval/success_rate", "eval success"), ("train/success_rate", "train success")):
+            if key in metrics:
+                parts.append(f"{name} {metrics[key]:.2f}")
+        return ", ".join(parts)
 
 
 def append_result(path: Path, row: dict[str, Any]) -> None:
@@ -140,11 +182,13 @@ def load_checkpoint(path: str | Path, modules: dict[str, Any], buffer: ReplayBuf
     return state["frames"], restored
 
 
-def make_collector(cfg: Config, make_env: Any, env: Any, policy: Any, **kwargs: Any) -> Any:
+def make_collector(
+    cfg: Config, make_env: Any, env: Any, policy: Any, *, compile_policy: bool = False, **kwargs: Any
+) -> Any:
     """The collector of ``collector.backend``.
 
     ``local``: a ``Collector`` on ``env``, or a ``MultiSyncCollector`` of ``collector.num_workers``
-    envs from ``make_env``. ``ray``: TorchRL's ``RayCollector`` with ``num_workers`` remote
+    envs from ``make_env``; ``compile_policy`` runs the policy through ``torch.compile`` there. ``ray``: TorchRL's ``RayCollector`` with ``num_workers`` remote
     collectors, each building its env (transforms included) from ``make_env``; batches are
     ``[num_workers, frames_per_batch / num_workers]``.
     """
@@ -152,6 +196,8 @@ def make_collector(cfg: Config, make_env: Any, env: Any, policy: Any, **kwargs: 
         return make_ray_collector(cfg, make_env, policy, **kwargs)
     if cfg.collector.backend != "local":
         raise SystemExit(f"collector.backend must be 'local' or 'ray', got {cfg.collector.backend!r}")
+    if compile_policy:
+        kwargs["compile_policy"] = True
     if cfg.collector.num_workers > 1:
         return MultiSyncCollector([make_env] * cfg.collector.num_workers, policy, **kwargs)
     return Collector(env, policy, auto_register_policy_transforms=False, **kwargs)

@@ -6,9 +6,11 @@ Kept small on purpose: `ppo_ant.py` reads top to bottom and calls these.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.envs import (
@@ -22,6 +24,8 @@ from torchrl.envs import (
     set_exploration_type,
 )
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
 from utils_common import Config
 
 from torchrl_nrt.envs import load_rm, load_source, make_env, make_stacked_env, paired_source
@@ -108,14 +112,22 @@ def env_options(cfg: Config) -> dict[str, Any]:
 
 
 def make_target_env(
-    cfg: Config, table: RewardTable | None, obs_stats: tuple[torch.Tensor, torch.Tensor] | None, seed: int
+    cfg: Config,
+    table: RewardTable | None,
+    obs_stats: tuple[torch.Tensor, torch.Tensor] | None,
+    seed: int,
+    num_envs: int = 1,
 ) -> TransformedEnv:
-    """The target env with the variant's transforms: the fused RM stack, normalised observation, RM observation."""
+    """The target env with the variant's transforms: the fused RM stack, normalised observation, RM observation.
+
+    ``num_envs`` > 1 steps that many copies in one process (batch size ``[num_envs]``).
+    """
     rm, conditions = target_machine(cfg)  # conditions: None for the shipped machine, else `nrt generate`'s
     one_hot = uses_rm_observation(cfg.variant)
     machine = {} if conditions is None else {"rm": rm, "conditions": conditions}
     # labels, RM state, "shaped_reward" = reward + δ (Eq. 3) and the one-hot state, in one transform
-    env = make_stacked_env(cfg.env.name, table, one_hot=one_hot, seed=seed, **machine, **env_options(cfg))
+    options = env_options(cfg) | ({"num_envs": num_envs} if num_envs > 1 else {})
+    env = make_stacked_env(cfg.env.name, table, one_hot=one_hot, seed=seed, **machine, **options)
     env.append_transform(DoubleToFloat(in_keys=["observation"]))
     norm = ObservationNorm(in_keys=["observation"], standard_normal=True)
     env.append_transform(norm)
@@ -146,7 +158,7 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
     """Tanh-normal actor and value critic, MLPs with orthogonal init (as TorchRL's MuJoCo PPO recipe)."""
     key = policy_key(cfg)
     n_obs = env.observation_spec[key].shape[-1]
-    action_spec = env.full_action_spec["action"]
+    action_spec = env.full_action_spec_unbatched["action"]  # unbatched: the same bounds for every env copy
     n_act = action_spec.shape[-1]
     hidden = list(cfg.model.hidden)
     actor_net = nn.Sequential(
@@ -171,6 +183,56 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
     return actor, critic
 
 
+def make_ppo_loss(cfg: Config, actor: ProbabilisticActor, critic: ValueOperator) -> tuple[ClipPPOLoss, GAE]:
+    """``ClipPPOLoss`` and ``GAE`` of ``cfg.loss``, both reading the reward from ``("next", "train_reward")``.
+
+    The entropy term is computed only when ``loss.entropy_coeff`` is non-zero (a tanh-normal policy
+    has no closed-form entropy: the loss would sample it on every mini-batch for nothing).
+    """
+    advantage = GAE(gamma=cfg.loss.gamma, lmbda=cfg.loss.gae_lambda, value_network=critic, average_gae=False)
+    loss_module = ClipPPOLoss(
+        actor,
+        critic,
+        clip_epsilon=cfg.loss.clip_epsilon,
+        entropy_bonus=cfg.loss.entropy_coeff != 0,
+        entropy_coeff=cfg.loss.entropy_coeff,
+        critic_coeff=cfg.loss.critic_coeff,
+        loss_critic_type=cfg.loss.loss_critic_type,
+        normalize_advantage=cfg.loss.normalize_advantage,
+    )
+    advantage.set_keys(reward="train_reward")
+    loss_module.set_keys(reward="train_reward")
+    return loss_module, advantage
+
+
+def make_update(
+    loss_module: ClipPPOLoss, optim: torch.optim.Optimizer, max_grad_norm: float, *, compile: bool = False
+) -> Callable[[TensorDictBase], TensorDictBase]:
+    """One gradient step on a mini-batch: the loss terms summed, backward, gradient-norm clipping, ``optim.step()``.
+
+    With ``compile`` the loss's forward and backward go through ``torch.compile`` (compiled on the
+    first mini-batch, again for a new mini-batch size); the clipping and the optimiser step stay eager,
+    so changing the learning rate between steps costs no recompilation. Returns the detached loss terms.
+    """
+    params = list(loss_module.parameters())
+
+    def forward_backward(batch: TensorDictBase) -> TensorDictBase:
+        out = loss_module(batch)
+        sum(value for key, value in out.items() if key.startswith("loss_")).backward()
+        return out.detach()
+
+    step = torch.compile(forward_backward) if compile else forward_backward
+
+    def update(batch: TensorDictBase) -> TensorDictBase:
+        optim.zero_grad(set_to_none=True)
+        out = step(batch)
+        torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
+        optim.step()
+        return out
+
+    return update
+
+
 def accepting_indices(cfg: Config) -> list[int]:
     """State indices of the target machine's accepting states."""
     rm = target_machine(cfg)[0]
@@ -178,37 +240,59 @@ def accepting_indices(cfg: Config) -> list[int]:
 
 
 def evaluate(
-    env: TransformedEnv, actor: ProbabilisticActor, episodes: int, accepting: list[int], *, sampled: bool = False
+    env: TransformedEnv,
+    actor: ProbabilisticActor,
+    episodes: int,
+    accepting: list[int],
+    *,
+    sampled: bool = False,
+    max_steps: int = 10_000,
 ) -> dict[str, float]:
     """Evaluation episodes: success rate (accepting RM state reached), true task return, mean final RM state.
 
+    A batched env (batch size ``[N]``) plays ``N`` episodes at once: one rollout of ``max_steps``
+    steps, each copy's first episode scored (a copy still running at the end is scored as it
+    stands); as many rollouts as ``episodes`` needs. A single env plays its episodes one by one.
     Deterministic (the policy's mode) by default: ``eval/success_rate``, ``eval/return``,
     ``eval/final_rm_state``. With ``sampled`` the actions are drawn from the policy instead
     (``eval/sampled_...``); a gap between the two shows a policy that reaches the goal only with
     its exploration noise.
     """
-    successes, returns, finals = [], [], []
+    successes: list[float] = []
+    returns: list[float] = []
+    finals: list[float] = []
+    accept = torch.tensor(accepting)
     mode = ExplorationType.RANDOM if sampled else ExplorationType.DETERMINISTIC
     with set_exploration_type(mode), torch.no_grad():
-        for _ in range(episodes):
-            data = env.rollout(10_000, actor, break_when_any_done=True)
-            final = int(data["next", "rm_state"][-1])
-            successes.append(float(final in accepting))
-            returns.append(float(data["next", "reward"].sum()))
-            finals.append(float(final))
+        while len(successes) < episodes:
+            if env.batch_size:
+                data = env.rollout(max_steps, actor, break_when_any_done=False).reshape(-1, max_steps)
+            else:
+                data = env.rollout(max_steps, actor, break_when_any_done=True).unsqueeze(0)
+            nxt = data["next"]
+            done = nxt["done"].reshape(data.shape)
+            steps = torch.arange(data.shape[-1])
+            # each copy's first episode: the steps up to its first done (all of them when it never ends)
+            end = torch.where(done.any(-1), done.int().argmax(-1), data.shape[-1] - 1)
+            first = steps <= end.unsqueeze(-1)
+            final = nxt["rm_state"].reshape(data.shape).gather(-1, end.unsqueeze(-1)).squeeze(-1)
+            successes += torch.isin(final, accept).float().tolist()
+            returns += (nxt["reward"].reshape(data.shape) * first).sum(-1).tolist()
+            finals += final.float().tolist()
     prefix = "eval/sampled_" if sampled else "eval/"
     return {
-        f"{prefix}success_rate": sum(successes) / episodes,
-        f"{prefix}return": sum(returns) / episodes,
-        f"{prefix}final_rm_state": sum(finals) / episodes,
+        f"{prefix}success_rate": sum(successes[:episodes]) / episodes,
+        f"{prefix}return": sum(returns[:episodes]) / episodes,
+        f"{prefix}final_rm_state": sum(finals[:episodes]) / episodes,
     }
 
 
 def evaluation(cfg: Config, env: TransformedEnv, actor: ProbabilisticActor, accepting: list[int]) -> dict[str, float]:
     """``eval.episodes`` deterministic episodes, and ``eval.sampled_episodes`` sampled ones when > 0."""
-    metrics = evaluate(env, actor, cfg.eval.episodes, accepting)
+    steps = cfg.env.max_steps
+    metrics = evaluate(env, actor, cfg.eval.episodes, accepting, max_steps=steps)
     if cfg.eval.sampled_episodes:
-        metrics.update(evaluate(env, actor, cfg.eval.sampled_episodes, accepting, sampled=True))
+        metrics.update(evaluate(env, actor, cfg.eval.sampled_episodes, accepting, sampled=True, max_steps=steps))
     return metrics
 
 

@@ -24,18 +24,21 @@ def test_demo_walks_the_machine_to_the_goal():
 TINY = [
     "collector.total_frames=1024",
     "collector.frames_per_batch=512",
+    "eval.first=512",
     "eval.interval=512",
     "eval.episodes=1",
     "env.max_steps=50",
     "loss.ppo_epochs=1",
     "logger.backend=csv",
+    "compile=false",
 ]
+TINY_ANT = [*TINY, "env.num_envs=2"]  # two env copies: the batched path of the loop and the evaluation
 
 
 @pytest.mark.parametrize("variant", ["ppo", "ppo-nrt-rm-reward"])
 def test_ppo_ant_smoke(tmp_path, variant):
     result = subprocess.run(
-        [sys.executable, str(RECIPES / "ppo_ant.py"), f"variant={variant}", f"logger.dir={tmp_path}", *TINY, "eval.sampled_episodes=1"],
+        [sys.executable, str(RECIPES / "ppo_ant.py"), f"variant={variant}", f"logger.dir={tmp_path}", *TINY_ANT, "eval.sampled_episodes=1"],
         capture_output=True,
         text=True,
         timeout=600,
@@ -54,7 +57,7 @@ def test_ppo_ant_smoke(tmp_path, variant):
 
 def test_ppo_ant_resumes_the_learning_rate_schedule(tmp_path):
     """A run resumed at 1024 of 2048 frames anneals the learning rate as the uninterrupted run would."""
-    args = [sys.executable, str(RECIPES / "ppo_ant.py"), "variant=ppo", *TINY, "optim.lr=0.001"]
+    args = [sys.executable, str(RECIPES / "ppo_ant.py"), "variant=ppo", *TINY_ANT, "optim.lr=0.001"]
     first = subprocess.run([*args, f"logger.dir={tmp_path / 'a'}"], capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr[-3000:]
     checkpoint = tmp_path / "a" / "SparseAnt-ppo-s0" / "checkpoint.pt"
@@ -75,7 +78,7 @@ def test_ppo_ant_resumes_the_learning_rate_schedule(tmp_path):
 
 def test_ppo_ant_evaluates_a_checkpoint(tmp_path):
     """``eval.only`` scores a saved policy, deterministic and sampled, and trains nothing."""
-    args = [sys.executable, str(RECIPES / "ppo_ant.py"), "variant=ppo-rm", *TINY, f"logger.dir={tmp_path}"]
+    args = [sys.executable, str(RECIPES / "ppo_ant.py"), "variant=ppo-rm", *TINY_ANT, f"logger.dir={tmp_path}"]
     first = subprocess.run(args, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr[-3000:]
     run = tmp_path / "SparseAnt-ppo-rm-s0"
@@ -132,7 +135,7 @@ def test_ppo_ant_with_a_generated_machine(tmp_path):
     (folder / "labeler.json").write_text(json.dumps({p: {"key": "x_position", "op": ">", "value": x} for p, x in xs.items()}))
     assert set(names.values()) == set(xs)
     result = subprocess.run(
-        [sys.executable, str(RECIPES / "ppo_ant.py"), f"env.machine_dir={folder}", f"logger.dir={tmp_path}", *TINY],
+        [sys.executable, str(RECIPES / "ppo_ant.py"), f"env.machine_dir={folder}", f"logger.dir={tmp_path}", *TINY_ANT],
         capture_output=True,
         text=True,
         timeout=600,
@@ -181,7 +184,7 @@ def test_ppo_sign_smoke(tmp_path, display, variant, env):
 def test_ppo_ant_paper_shaping_and_tag_smoke(tmp_path):
     """The study's knobs: paper shaping, a result tag, the value-target scale, raw advantages."""
     args = ["nrt.shaping=paper", "logger.tag=paper", "loss.reward_scale=0.01", "loss.normalize_advantage=false"]
-    args += [f"logger.dir={tmp_path}", *TINY]
+    args += [f"logger.dir={tmp_path}", *TINY_ANT]
     result = subprocess.run(
         [sys.executable, str(RECIPES / "ppo_ant.py"), *args], capture_output=True, text=True, timeout=600
     )

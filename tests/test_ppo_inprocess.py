@@ -1,0 +1,56 @@
+"""The PPO recipe's set-up and loop run in this process on tiny budgets (the subprocess tests are in test_recipes)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+
+
+@pytest.fixture
+def recipes(monkeypatch):
+    monkeypatch.syspath_prepend(str(RECIPES))
+
+
+def test_batched_evaluation_scores_each_copy_as_its_single_env(recipes):
+    """N copies of seed s play the episodes the single envs of seeds s..s+N-1 play, one each."""
+    from utils_common import load_config
+    from utils_ppo import VARIANTS, accepting_indices, evaluate, make_models, make_target_env
+
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHopper", "env.max_steps=60"], VARIANTS)
+    stats = (torch.zeros(11), torch.ones(11))
+    batched = make_target_env(cfg, None, stats, 7, num_envs=3)
+    torch.manual_seed(0)
+    actor, _ = make_models(cfg, batched)
+    accepting = accepting_indices(cfg)
+    together = evaluate(batched, actor, 3, accepting, max_steps=60)
+    alone = [evaluate(make_target_env(cfg, None, stats, 7 + i), actor, 1, accepting, max_steps=60) for i in range(3)]
+    for key, value in together.items():
+        assert value == pytest.approx(sum(a[key] for a in alone) / 3, rel=1e-5), key
+    # more episodes than copies: further rollouts, and only the episodes asked for are scored
+    assert set(evaluate(batched, actor, 4, accepting, max_steps=60)) == set(together)
+
+
+def test_ppo_ant_main_in_process(recipes, tmp_path):
+    import ppo_ant
+
+    args = [
+        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=2", "loss.mini_batch_size=128",
+        "env.num_envs=4", "env.max_steps=50", "eval.first=512", "eval.interval=512", "eval.episodes=2",
+        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "variant=ppo-nrt-rm-reward",
+    ]  # fmt: skip
+    final = ppo_ant.main(args)
+    assert set(final) >= {"eval/success_rate", "eval/return", "eval/final_rm_state"}
+    run = tmp_path / "SparseAnt-ppo-nrt-rm-reward-s0"
+    rows = [json.loads(line) for line in (run / "results.jsonl").read_text().splitlines()]
+    assert [r["frames"] for r in rows] == [512, 1024]
+    assert rows[-1]["eval_return"] == pytest.approx(final["eval/return"])
+    checkpoint = torch.load(run / "checkpoint.pt", weights_only=False)
+    assert checkpoint["frames"] == 1024
+    # the learning rate fell linearly over the 2 batches x 2 epochs x 4 mini-batches
+    lr = [float(line.split(",")[1]) for line in (run / run.name / "scalars" / "train" / "lr.csv").read_text().splitlines()]
+    assert lr == pytest.approx([3e-4 * 0.5, 0.0])
