@@ -94,6 +94,20 @@ def run_compiled(compiled: CompiledRewardMachine | FusedStep, u0: torch.Tensor, 
     return u
 
 
+class GatherStep:
+    """The table step before the flat table (as it was): the label check, labels packed by
+    ``(labels * powers).sum(-1)``, then two gathers."""
+
+    def __init__(self, compiled: CompiledRewardMachine) -> None:
+        self.compiled = compiled
+
+    def step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        c = self.compiled
+        c.check_labels(u, labels)
+        transition = c.next_table[u, (labels * c.powers).sum(-1)]
+        return c.transition_target[transition], transition
+
+
 def run_reference(stepper: ReferenceStepper, u0: list[int], props: list[list[frozenset[str]]]) -> list[int]:
     """Steps each environment in a Python loop; returns the final state indices."""
     u = list(u0)
@@ -151,6 +165,9 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
     ref_u0 = [rm.initial_index] * batch
     with torch.inference_mode():
         t_compiled = best_seconds(lambda: run_compiled(compiled, u0, labels), args.repeats)
+        gather = GatherStep(compiled)
+        t_gather = best_seconds(lambda: run_compiled(gather, u0, labels), args.repeats) if compiled.mode == "table" else float("nan")
+        same = compiled.mode != "table" or bool((run_compiled(gather, u0, labels) == run_compiled(compiled, u0, labels)).all())
     fused = FusedStep(compiled)
     t_fused = best_seconds(lambda: run_compiled(fused, u0, labels), args.repeats)
     t_reference = best_seconds(lambda: run_reference(stepper, ref_u0, props), args.repeats)
@@ -169,19 +186,22 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
         "ratio_fused": t_reference / t_fused,
         "reference_stream_per_s": n / t_stream,
         "ratio_stream": t_stream / t_compiled,
-        "traces_equal": equal,
+        "gather_per_s": n / t_gather,
+        "speedup_vs_gather": t_gather / t_compiled,
+        "traces_equal": equal and same,
     }
 
 
 def markdown_table(rows: list[dict[str, object]]) -> str:
     """The results as a markdown table."""
     lines = [
-        "| machine | batch | compiled (transitions/s) | + torch.compile | reference, pre-built sets | ratio (compiled / + torch.compile) | reference, tensor stream | ratio (compiled / + torch.compile) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| machine | batch | compiled (transitions/s) | previous gather step | compiled / previous | + torch.compile | reference, pre-built sets | ratio (compiled / + torch.compile) | reference, tensor stream | ratio (compiled / + torch.compile) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['machine']} | {r['batch']} | {r['compiled_per_s']:.3g} | {r['fused_per_s']:.3g} | {r['reference_per_s']:.3g} "
+            f"| {r['machine']} | {r['batch']} | {r['compiled_per_s']:.3g} | {r['gather_per_s']:.3g} "
+            f"| {r['speedup_vs_gather']:.2f}x | {r['fused_per_s']:.3g} | {r['reference_per_s']:.3g} "
             f"| {r['ratio']:.3g}x / {r['ratio_fused']:.3g}x | {r['reference_stream_per_s']:.3g} "
             f"| {r['ratio_stream']:.3g}x / {r['ratio_fused_stream']:.3g}x |"
         )

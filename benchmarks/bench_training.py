@@ -45,7 +45,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--num-envs", type=int, nargs="+", default=[8, 1], help="PPO env copies (one row each)")
     parser.add_argument("--ppo-frames", type=int, default=40960, help="PPO frames per arm (2,048 per update)")
     parser.add_argument("--sac-frames", type=int, default=4000, help="SAC frames per arm, after 1,000 random ones")
-    parser.add_argument("--skip", type=int, default=2, help="updates (PPO) or thousands of frames (SAC) left out")
+    parser.add_argument("--skip", type=int, default=2, help="PPO updates left out at the start")
+    parser.add_argument("--sac-skip", type=int, default=1, help="SAC thousands of frames left out after the random ones")
     parser.add_argument("--no-compile", action="store_true", help="the recipe without torch.compile")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows to this file")
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)  # one SB3 arm, run by this script
@@ -55,6 +56,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def steady_fps(points: list[tuple[float, float]], skip: int) -> float:
     """Frames/s between point ``skip`` and the last of ``(frames, seconds)`` points."""
+    if len(points) < skip + 2:
+        raise SystemExit(f"{len(points)} timing points: too few to leave out {skip} and time the rest; run more frames")
     (f0, t0), (f1, t1) = points[skip], points[-1]
     return (f1 - f0) / (t1 - t0)
 
@@ -89,6 +92,7 @@ def recipe_sac(task: str, frames: int, skip: int) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         run([
             sys.executable, "recipes/sac_ant.py", f"env.name={task}", f"collector.total_frames={frames + 1000}",
+            "collector.init_random_frames=1000",
             f"eval.interval={10 * frames}", "eval.episodes=1", "checkpoint.every=0", "logger.backend=csv", f"logger.dir={tmp}",
         ])  # fmt: skip
         points = [p for p in read_elapsed(Path(tmp)) if p[0] > 1000]
@@ -151,8 +155,8 @@ def main(argv: list[str] | None = None) -> None:
                 print(f"PPO {task} x{n}: recipe {ours:.0f} frames/s, SB3 {theirs:.0f} frames/s, ratio {ours / theirs:.2f}", flush=True)
     if "sac" in args.arms:
         for task in args.sac_tasks:
-            ours = recipe_sac(task, args.sac_frames, args.skip)
-            theirs = steady_fps(sb3("sac", env=GYM_IDS[task], frames=args.sac_frames + 1000), args.skip)
+            ours = recipe_sac(task, args.sac_frames, args.sac_skip)
+            theirs = steady_fps(sb3("sac", env=GYM_IDS[task], frames=args.sac_frames + 1000), args.sac_skip)
             rows.append({"algo": "SAC", "task": task, "num_envs": 1, "recipe": ours, "sb3": theirs})
             print(f"SAC {task} x1: recipe {ours:.0f} frames/s, SB3 {theirs:.0f} frames/s, ratio {ours / theirs:.2f}", flush=True)
     print("\n| algo | task | env copies | recipe (frames/s) | SB3 (frames/s) | recipe / SB3 |\n|---|---|---:|---:|---:|---:|")

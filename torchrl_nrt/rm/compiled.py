@@ -8,7 +8,10 @@ transition id, and the id to the next state; rewards per transition id live in
 Two representations, picked by the number of propositions ``P``:
 
 * **table** (``P <= max_table_bits``): ``next_table[u, label_bits]`` holds the transition id, with
-  ``label_bits = sum_i labels[..., i] << i``. A step is one gather.
+  ``label_bits = sum_i labels[..., i] << i``. A step packs the labels with one matrix-vector product
+  (on the CPU over the bool labels viewed as uint8 when ``P <= 8``, else int32; float32 on other
+  devices: exact, since codes stay below ``2**max_table_bits``) and reads the next state and the
+  transition id from two flat ``[U * 2**P]`` tables at ``u * 2**P + label_bits`` (``torch.take``).
 * **clauses** (larger ``P``): every edge formula as a DNF; a clause fires when all its required
   literals hold; the first firing edge of the state wins. A step is a few broadcast ops and one
   matrix product; memory grows with the number of clauses, not with ``2**P``.
@@ -61,6 +64,8 @@ class CompiledRewardMachine(nn.Module):
         transition_source: ``[T]`` state index each transition leaves.
         terminal: ``[U]`` bool, terminal states.
         next_table: ``[U, 2**P]`` transition ids (table mode only).
+        flat_next, flat_transition: ``[U * 2**P]`` next state index and transition id at
+            ``u * 2**P + label_bits`` (table mode only).
         clause_pos, clause_neg: ``[C, P]`` bool literals of each clause (clause mode only).
         clause_to_edge: ``[C, E]`` float incidence matrix (clause mode only).
         edge_source: ``[E]`` state index each edge leaves (clause mode only).
@@ -79,6 +84,9 @@ class CompiledRewardMachine(nn.Module):
         self.register_buffer("transition_target", torch.tensor(targets, dtype=torch.int64))
         self.register_buffer("terminal", torch.tensor([s in rm.terminal_states for s in rm.states], dtype=torch.bool))
         self.register_buffer("powers", 2 ** torch.arange(self.num_props, dtype=torch.int64))
+        self.register_buffer("powers_int32", self.powers.to(torch.int32))
+        self.register_buffer("powers_uint8", self.powers.to(torch.uint8) if self.num_props <= 8 else None)
+        self.register_buffer("powers_float", self.powers.to(torch.float32))
         if self.mode == "table":
             self._build_table(rm, sources)
         else:
@@ -93,6 +101,8 @@ class CompiledRewardMachine(nn.Module):
             table[sources[e], fires] = e
             taken[sources[e]] |= fires  # the earlier line wins
         self.register_buffer("next_table", table)
+        self.register_buffer("flat_transition", table.reshape(-1).clone())
+        self.register_buffer("flat_next", self.transition_target[self.flat_transition])
 
     def _build_clauses(self, rm: RewardMachine, sources: list[int]) -> None:
         col = {name: i for i, name in enumerate(rm.propositions)}
@@ -126,12 +136,28 @@ class CompiledRewardMachine(nn.Module):
                 f"expected labels of shape {(*u.shape, self.num_props)!r}"
             )
 
+    def label_bits(self, labels: torch.Tensor) -> torch.Tensor:
+        """``sum_i labels[..., i] << i`` for bool ``[..., P]`` labels, as one matrix-vector product.
+
+        On the CPU the bool labels are viewed (not copied) as uint8 when ``P <= 8`` (codes fit a byte),
+        else converted to int32; other devices have no integer matmul and use float32 (exact below
+        ``2**24``).
+        """
+        if labels.device.type == "cpu":
+            if self.powers_uint8 is not None:
+                return labels.view(torch.uint8) @ self.powers_uint8
+            return labels.to(torch.int32) @ self.powers_int32
+        return (labels.to(torch.float32) @ self.powers_float).to(torch.int64)
+
+    def _table_step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        index = torch.add(self.label_bits(labels), u, alpha=2**self.num_props)  # int64, as u
+        return torch.take(self.flat_next, index), torch.take(self.flat_transition, index)
+
     def transition(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         """Transition ids taken from state indices ``u`` on ``labels`` (bool ``[*u.shape, P]``)."""
         self.check_labels(u, labels)
         if self.mode == "table":
-            bits = (labels * self.powers).sum(-1)  # bool * int64 promotes to int64
-            return self.next_table[u, bits]
+            return self._table_step(u, labels)[1]
         stay = u + self.num_edges
         if self.num_edges == 0:
             return stay
@@ -145,6 +171,9 @@ class CompiledRewardMachine(nn.Module):
 
     def step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(next state indices, transition ids)`` from state indices ``u`` on ``labels``."""
+        if self.mode == "table":
+            self.check_labels(u, labels)
+            return self._table_step(u, labels)
         transition = self.transition(u, labels)
         return self.transition_target[transition], transition
 
