@@ -2,7 +2,9 @@
 
 Each recipe run writes ``<logger.dir>/<exp_name>/results.jsonl`` (one row per evaluation). This
 script gathers the given files, replaces the rows of the same (task, variant, seed) already in the
-JSON list, and writes the list sorted, then draws ``docs/results/curves.png``.
+JSON list, and writes the list sorted, then draws ``docs/results/curves.png`` (every row) and the
+headline figures ``docs/results/headline_<task>.png`` (the shipped defaults only), and rewrites the
+results tables (``recipes/results_table.py``).
 
 Run::
 
@@ -18,7 +20,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_results import plot_runs, read_rows  # noqa: E402
+from plot_results import plot_headlines, plot_runs, read_rows  # noqa: E402
+from results_table import blocks, replace_block  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "results"
 
@@ -39,6 +42,10 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
     print(f"{len(rows)} rows in {args.out}; curves: {plot_runs([args.out], args.out.parent / 'curves.png')}")
+    print("headline figures:", *plot_headlines(rows, args.out.parent))
+    if args.out.resolve() == DOCS.resolve() / "results.json":  # the committed results: their tables too
+        for path, block in blocks(rows).items():
+            path.write_text(replace_block(path.read_text(encoding="utf-8"), block, path), encoding="utf-8")
 
 
 if __name__ == "__main__":

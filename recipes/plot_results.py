@@ -5,9 +5,16 @@ Reads JSON-lines files written by the recipes (``results.jsonl``, one row per ev
 such as ``docs/results/results.json``; draws one panel pair per task, one line per variant (mean
 over seeds, shaded min–max).
 
+With ``--headline FOLDER`` it draws instead one headline figure per task,
+``FOLDER/headline_<task>.png``: only the shipped defaults of the paper's variants
+(:data:`HEADLINE_VARIANTS`, rows without a ``/tag``), one panel per algorithm family (PPO, SAC,
+DQN), the mean success over seeds with a band of one standard error, the number of seeds in the
+legend and one fixed colour per variant (:data:`COLOURS`) in every figure.
+
 Run::
 
     python recipes/plot_results.py outputs/*/results.jsonl -o docs/results/curves.png
+    python recipes/plot_results.py docs/results/results.json --headline docs/results
 """
 
 from __future__ import annotations
@@ -22,6 +29,22 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
+
+
+#: the paper's variants, by algorithm family, in legend order (shipped defaults: rows without a tag)
+HEADLINE_VARIANTS: dict[str, tuple[str, ...]] = {
+    "PPO": ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward"),
+    "SAC": ("sac", "sac-crm", "sac-nrt-reward", "sac-nrt-crm"),
+    "DQN": ("dqn", "dqn-crm", "dqn-nrt-reward", "dqn-nrt-crm"),
+}
+
+#: one colour per variant, the same in every figure: baselines grey/blue, translated rewards orange/red
+COLOURS: dict[str, str] = {
+    "ppo": "#7f7f7f", "sac": "#7f7f7f", "dqn": "#7f7f7f",
+    "ppo-rm": "#1f77b4", "sac-crm": "#1f77b4", "dqn-crm": "#1f77b4",
+    "ppo-nrt-reward": "#d62728", "sac-nrt-reward": "#d62728", "dqn-nrt-reward": "#d62728",
+    "ppo-nrt-rm-reward": "#ff7f0e", "sac-nrt-crm": "#ff7f0e", "dqn-nrt-crm": "#ff7f0e",
+}  # fmt: skip
 
 
 def read_rows(paths: Iterable[Path]) -> list[dict]:
@@ -74,6 +97,62 @@ def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> 
     return save_figure(fig, out, dpi=110)
 
 
+def seed_curves(rows: list[dict], task: str, variant: str) -> dict[int, dict[int, float]]:
+    """``seed -> frames -> success rate`` of one task and variant."""
+    curves: dict[int, dict[int, float]] = defaultdict(dict)
+    for r in rows:
+        if r["task"] == task and r["variant"] == variant:
+            curves[r["seed"]][r["frames"]] = r["eval_success_rate"]
+    return dict(curves)
+
+
+def mean_and_error(curves: dict[int, dict[int, float]]) -> tuple[list[int], list[float], list[float]]:
+    """Frames, the mean success over the seeds evaluated there, and its standard error (0 for one seed)."""
+    frames = sorted({f for runs in curves.values() for f in runs})
+    means, errors = [], []
+    for f in frames:
+        values = [runs[f] for runs in curves.values() if f in runs]
+        mean = sum(values) / len(values)
+        var = sum((v - mean) ** 2 for v in values) / (len(values) - 1) if len(values) > 1 else 0.0
+        means.append(mean)
+        errors.append((var / len(values)) ** 0.5)
+    return frames, means, errors
+
+
+def plot_headline(rows: list[dict], task: str, out: Path) -> Path | None:
+    """The headline figure of ``task``: one panel per algorithm family with runs; ``None`` if there are none."""
+    families = [
+        (family, [v for v in variants if seed_curves(rows, task, v)]) for family, variants in HEADLINE_VARIANTS.items()
+    ]
+    families = [(family, variants) for family, variants in families if variants]
+    if not families:
+        return None
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(families), figsize=(5.2 * len(families), 3.6), squeeze=False)
+    for ax, (family, variants) in zip(axes[0], families):
+        for variant in variants:
+            curves = seed_curves(rows, task, variant)
+            frames, mean, error = mean_and_error(curves)
+            colour = COLOURS[variant]
+            ax.plot(frames, mean, color=colour, lw=2, label=f"{variant} ({len(curves)} seed{'s' * (len(curves) > 1)})")
+            low = [m - e for m, e in zip(mean, error)]
+            high = [m + e for m, e in zip(mean, error)]
+            ax.fill_between(frames, low, high, color=colour, alpha=0.2, lw=0)
+        ax.set(title=f"{task}: {family}", xlabel="frames", ylabel="evaluation success rate", ylim=(-0.03, 1.03))
+        ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=9, loc="upper left")
+    caption = "mean over the seeds evaluated at each point; band: ± one standard error"
+    fig.text(0.5, 0.005, caption, ha="center", fontsize=8)
+    return save_figure(fig, out, dpi=100)
+
+
+def plot_headlines(rows: list[dict], folder: Path) -> list[Path]:
+    """:func:`plot_headline` for every task in ``rows``, as ``folder/headline_<task>.png``."""
+    written = [plot_headline(rows, task, Path(folder) / f"headline_{task}.png") for task in sorted({r["task"] for r in rows})]
+    return [p for p in written if p is not None]
+
+
 def save_figure(fig: Figure, out: Path, dpi: int) -> Path:
     """Lays out ``fig``, writes it to ``out`` (PNG; parent folders made) and closes it."""
     fig.tight_layout()
@@ -88,7 +167,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("files", nargs="+", type=Path)
     parser.add_argument("-o", "--out", type=Path, default=Path("curves.png"))
+    parser.add_argument("--headline", type=Path, default=None, help="draw the headline figures into this folder")
     args = parser.parse_args()
+    if args.headline is not None:
+        for path in plot_headlines(read_rows(args.files), args.headline):
+            print(path)
+        return
     print(plot_runs(args.files, args.out))
 
 

@@ -1,0 +1,69 @@
+"""The headline results: the committed tables match results.json; figures keep their colour and line rules."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+
+
+@pytest.fixture
+def report(monkeypatch):
+    monkeypatch.syspath_prepend(str(RECIPES))
+    import plot_results
+    import results_table
+
+    return plot_results, results_table
+
+
+def test_committed_tables_match_the_results(report):
+    plot_results, results_table = report
+    rows = plot_results.read_rows([results_table.RESULTS])
+    for path, block in results_table.blocks(rows).items():
+        text = path.read_text(encoding="utf-8")
+        inside = text.split(results_table.START, 1)[1].split(results_table.END, 1)[0].strip()
+        assert inside == block, f"{path} is stale: run python recipes/results_table.py --write"
+
+
+def test_table_counts_first_success_and_holding(report):
+    _, results_table = report
+
+    def row(seed, frames, success, variant="ppo-nrt-reward"):
+        return {"task": "SparseAnt", "variant": variant, "seed": seed, "frames": frames, "eval_success_rate": success, "eval_return": 0.0}
+
+    rows = [row(0, 100, 0.2), row(0, 200, 0.9), row(0, 300, 0.8), row(1, 100, 0.9), row(1, 200, 0.5), row(1, 300, 1.0)]
+    rows += [row(0, 100, 1.0, "ppo-nrt-reward/study")]  # a tagged study row: not a headline variant
+    lines = results_table.table(rows).splitlines()
+    assert lines[2:] == ["| SparseAnt | ppo-nrt-reward | 0, 1 | 300 | 200 / 100 | 1 of 2 | 0.90 |"]
+    with pytest.raises(SystemExit, match=r"README.md: no <!-- results-table:start --> \.\.\. <!-- results-table:end --> block"):
+        results_table.replace_block("no markers here", "x", Path("README.md"))
+
+
+def test_headline_figures_have_few_lines_and_fixed_colours(report, tmp_path):
+    plot_results, results_table = report
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    rows = plot_results.read_rows([results_table.RESULTS])
+    drawn = {}
+    original = plot_results.save_figure
+
+    def keep(fig, out, dpi):
+        drawn[out.name] = [(ax.get_title(), [(line.get_label(), line.get_color()) for line in ax.get_lines()]) for ax in fig.axes]
+        return original(fig, out, dpi)
+
+    plot_results.save_figure = keep
+    try:
+        paths = plot_results.plot_headlines(rows, tmp_path)
+    finally:
+        plot_results.save_figure = original
+    assert {p.name for p in paths} >= {"headline_SparseAnt.png", "headline_SparseHalfCheetah.png", "headline_NChain-9.png"}
+    for panels in drawn.values():
+        for _, lines in panels:
+            assert 1 <= len(lines) <= 6
+            for label, colour in lines:
+                assert "/" not in label  # shipped defaults only
+                assert colour == plot_results.COLOURS[label.split(" (")[0]]
+    plt.close("all")
