@@ -2,7 +2,7 @@
 
 Usage::
 
-    nrt check FILE [--strict] [--json] [--propositions a,b,c] [--exclusive a,c ...]
+    nrt check FILE [--strict] [--json] [--env NAME] [--propositions a,b,c] [--exclusive a,c ...]
     nrt draw FILE -o OUT.png [--match TARGET [--approximate]]
     nrt match SOURCE TARGET [--json] [--approximate]
     nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--shaping auto|progress|paper] [--gamma G]
@@ -15,7 +15,12 @@ and its labeler (see ``docs/generation.md``); it writes ``OUT_DIR/machine.rm`` a
 ``OUT_DIR/labeler.json`` and prints the transcript's path. ``--dry-run`` prints the prompts only.
 
 ``nrt check`` prints the machine's summary and exits 0; on a bad file it prints the error (with the
-line number) to stderr and exits 1. Overlapping edges are warnings (on stderr) unless ``--strict``.
+line number) to stderr and exits 1. Overlapping edges and the lints of :mod:`torchrl_nrt.rm.lint`
+(unreachable states, dead ends, terminal states never entered, propositions used once) are
+warnings on stderr, each naming the line, unless ``--strict`` makes them errors (exit 1). With
+``--env NAME`` a machine proposition the env's labeler does not produce is an error. ``--json``
+prints one JSON object on stdout: the summary with its ``findings``, or ``{"error": ..., "line": N}``
+for a refused file.
 
 Examples:
     >>> import contextlib, io, json, tempfile, pathlib
@@ -71,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="parse a machine and print its summary")
     machine_args(check)
     check.add_argument("--json", action="store_true", help="print one JSON object")
+    check.add_argument("--env", default=None, help="an env name: its labeler must produce every proposition")
     draw = sub.add_parser("draw", help="draw a machine to an image file")
     machine_args(draw)
     draw.add_argument("-o", "--output", required=True, help="output image (.png, .svg, .pdf)")
@@ -152,17 +158,43 @@ def summary(rm: RewardMachine) -> dict[str, object]:
     }
 
 
+def _env_propositions(name: str) -> set[str]:
+    """The propositions the labeler of env ``name`` produces (the env is built, then closed)."""
+    from torchrl_nrt.envs import build
+
+    built = build(name)
+    built.env.close()
+    return set(built.conditions)
+
+
+def _refusal(err: Exception) -> str:
+    """The one-line message of an error ``nrt`` reports."""
+    if isinstance(err, FileNotFoundError):
+        return f"no such file: {err.filename}"
+    return str(err)
+
+
 def _check(args: argparse.Namespace) -> int:
-    info = summary(_load(args))
+    try:
+        rm = _load(args)
+        produced = _env_propositions(args.env) if args.env else None
+    except (NRTError, OSError) as err:
+        if args.json:
+            print(json.dumps({"error": _refusal(err), "line": getattr(err, "line", None)}))
+        raise
+    findings = rm.lint(propositions=produced)
+    for finding in findings:
+        print(f"{'error' if finding.error or args.strict else 'warning'}: {finding}", file=sys.stderr)
+    info = summary(rm)
     if args.json:
-        print(json.dumps(info))
+        print(json.dumps({**info, "findings": [f.to_json() for f in findings]}))
     else:
         print(f"initial state:   {info['initial_state']}")
         print(f"states:          {info['states']}")
         print(f"terminal states: {info['terminal_states']}")
         print(f"propositions:    {info['propositions']}")
         print(f"edges:           {info['num_edges']}")
-    return 0
+    return 1 if any(f.error or args.strict for f in findings) else 0
 
 
 def _draw(args: argparse.Namespace) -> int:
@@ -293,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         commands = {"check": _check, "draw": _draw, "match": _match, "translate": _translate, "generate": _generate}
         return commands[args.command](args)
     except (NRTError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {_refusal(err)}", file=sys.stderr)
         return 1
 
 

@@ -63,6 +63,8 @@ from torchrl_nrt.rm.text_format import Edge, dump_text, parse_text
 if TYPE_CHECKING:
     import networkx as nx
 
+    from torchrl_nrt.rm.lint import Finding
+
 __all__ = ["Overlap", "RewardMachine"]
 
 NoMatch = Literal["stay", "error"]
@@ -137,6 +139,7 @@ class RewardMachine:
         self._terminals = tuple(sorted(set(int(t) for t in terminal_states)))
         self._edges = tuple(edges)
         self.source = source
+        self.terminal_line = terminal_line  # for the lints' messages
         if no_match not in ("stay", "error"):
             raise RewardMachineError(f"no_match must be 'stay' or 'error', got {no_match!r}")
         self.no_match: NoMatch = no_match
@@ -393,6 +396,16 @@ class RewardMachine:
         return self._reward_tables[key].edge_reward(transition, control, forward)
 
     # ------------------------------------------------------------------ graphs
+    def lint(self, *, propositions: Iterable[str] | None = None) -> list[Finding]:
+        """Structure that parses but is likely a mistake (:func:`torchrl_nrt.rm.lint.lint`).
+
+        Args:
+            propositions: the propositions an env's labeler produces (others are errors); ``None``: not checked.
+        """
+        from torchrl_nrt.rm.lint import lint
+
+        return lint(self, propositions=propositions)
+
     def to_networkx(self) -> nx.MultiDiGraph:
         """The machine as a :class:`networkx.MultiDiGraph` (see :func:`torchrl_nrt.rm.graph.to_networkx`)."""
         from torchrl_nrt.rm.graph import to_networkx
