@@ -579,3 +579,39 @@ def test_auto_shaping_is_progress_on_acyclic_machines_and_the_papers_on_cyclic_o
     auto = translate(pots, match(src, tgt), tgt)
     paper = translate(pots, match(src, tgt), tgt, gamma=0.9, shaping="paper")
     assert auto.gamma == 0.9 and auto.terminal_potential == "zero" and torch.equal(auto.potentials, paper.potentials)
+
+
+def _chain(length: int, props: str, goal_reward: float = 1000.0) -> RewardMachine:
+    """A chain 0 → 1 → ... → length (terminal), a stay edge in each inner state, the task reward at the end."""
+    lines = ["0", f"[{length}]"]
+    for i in range(length):
+        lines.append(f"({i}, {i}, '!{props[i]}', ConstantRewardFunction(0))")
+        lines.append(f"({i}, {i + 1}, '{props[i]}', ConstantRewardFunction({goal_reward if i == length - 1 else 0}))")
+    return RewardMachine.from_text("\n".join(lines))
+
+
+@pytest.mark.parametrize(("n", "m"), [(n, m) for n in range(3, 8) for m in range(2, n)])
+def test_every_target_checkpoint_pays_under_progress_shaping(n, m):
+    """A target chain of n edges with a source chain of m < n embedded: unmapped states get interpolated potentials."""
+    from torchrl_nrt.translation.potentials import machine_values
+
+    source, target = _chain(m, "abcdefgh"), _chain(n, "pqrstuvw")
+    found = match(source, target)
+    assert found.kind == "homomorphic" and None in found.state_map.values()
+    phi = machine_values(source, 0.9).as_dict()
+    table = translate(phi, found, target)
+    values = table.potentials.tolist()
+    inner = values[:n]
+    assert inner[0] == 0.0
+    assert all(b > a for a, b in zip(inner, inner[1:])), values  # strictly rising along the chain
+    assert values[n] == pytest.approx(max(inner))  # the accepting state keeps the top potential
+    # the mapped inner states keep their progress-shaping values: offset to the start, span 0.5 x 1000
+    mapped = {u: s for u, s in found.state_map.items() if s is not None and u < n}
+    low, top = phi[found.state_map[0]], max(phi[s] for s in mapped.values())
+    for u, s in mapped.items():
+        assert values[u] == pytest.approx((phi[s] - low) * 500.0 / (top - low), rel=1e-5)
+    assert bool(table.shaping.all())  # every transition is a shaped one now
+    paper = translate(phi, found, target, shaping="paper", gamma=0.9)
+    assert [values_u for u, values_u in enumerate(paper.potentials.tolist()) if found.state_map[u] is None] == [0.0] * (
+        list(found.state_map.values()).count(None)
+    )  # the paper's reading keeps unmapped states at 0

@@ -19,6 +19,10 @@ milestones (docs/shaping_study.md gives the measurements behind each choice):
   drift before the first checkpoint, and no state whose stay pays ``(1 − γ_R)·|φ|``;
 * accepting terminals take the largest potential of the mapped non-terminal states (Eq. 5 gives
   terminals 0, which would take all progress back at the goal); failing terminals the smallest;
+* unmapped inner states (a homomorphic match of a longer target chain skips some) take potentials
+  interpolated by position on the target's paths between their nearest mapped neighbours, so
+  every checkpoint of a denser target machine pays its share (an unmapped state kept the start's
+  potential before, and crossing it paid nothing);
 * scale: the potentials span ``fraction ·`` the target machine's largest constant edge reward
   (the task reward, e.g. 1000 at the goal), times ``scale``;
 * ``terminal_potential="keep"``: an episode ends (goal, failure, truncation) without taking the
@@ -145,23 +149,66 @@ def translate(
     if unknown:
         raise RewardTableError(f"the match names target states {unknown!r} that the target machine lacks")
     raw = _mapped_potentials(phi, matched, target)
-    own = RewardTable.from_machine(target).coefficients
-    shaping_mask = torch.zeros(target.num_transitions, dtype=torch.bool)
-    for t in range(target.num_transitions):
-        a, b = target.transition_endpoints(t)
-        shaping_mask[t] = a in raw and b in raw
-    coefficients = torch.where(shaping_mask.unsqueeze(-1), torch.zeros_like(own), own)
     if shaping == "paper":
         values = {s: scale * v for s, v in raw.items()}
+        coefficients, shaping_mask = _shaped_transitions(target, values)
         return RewardTable(coefficients, shaping_mask, _as_tensor(values, target), float(gamma), end)  # type: ignore[arg-type]
-    values = _progress_potentials(raw, target, fraction)
+    values = _interpolate_unmapped(_progress_potentials(raw, target, fraction), target)
     values = {s: scale * v for s, v in values.items()}
+    coefficients, shaping_mask = _shaped_transitions(target, values)
     if gamma is None:
         gamma = _progress_gamma(target, agent_gamma)
     penalty = failure * _task_reward(target)
     coefficients[_into_failing(target), 0] -= penalty
     table = RewardTable(coefficients, shaping_mask, _as_tensor(values, target), gamma, end)
     return table.with_failure_penalty(target, penalty) if penalty > 0 else table
+
+
+def _shaped_transitions(target: RewardMachine, values: Mapping[int, float]) -> tuple[torch.Tensor, torch.Tensor]:
+    """The target's own edge coefficients, zeroed on shaped transitions, and the ``[T]`` shaped mask.
+
+    A transition is shaped when both its ends have a potential; the others keep the target
+    machine's own edge reward (Eq. 9).
+    """
+    own = RewardTable.from_machine(target).coefficients
+    mask = torch.tensor(
+        [all(s in values for s in target.transition_endpoints(t)) for t in range(target.num_transitions)],
+        dtype=torch.bool,
+    )
+    return torch.where(mask.unsqueeze(-1), torch.zeros_like(own), own), mask
+
+
+def _interpolate_unmapped(values: Mapping[int, float], target: RewardMachine) -> dict[int, float]:
+    """``values`` with a potential for every unmapped inner state, interpolated along the target's paths.
+
+    An unmapped non-terminal state ``s`` reachable from a state with a potential takes
+    ``φ(a) + (φ(d) − φ(a)) · k / (k + m)``: ``a`` the nearest state before it with a potential (``k``
+    edges away), ``d`` the nearest after it (``m`` edges; the accepting state counts), by shortest
+    paths of the target's transition graph. With no such ``d`` it keeps ``φ(a)``; with no ``a`` it
+    takes the smallest potential. So on a chain whose checkpoints the match skips, each checkpoint
+    still pays its share of the progress between its mapped neighbours.
+    """
+    kinds = state_kinds(target)
+    graph = transition_graph(target)
+    out = dict(values)
+    known = set(values)
+    if not known:
+        return out
+    bottom = min(values.values())
+    for state in target.states:
+        if state in known or kinds[state] in ("accepting", "failing"):
+            continue
+        before = nx.single_source_shortest_path_length(graph.reverse(copy=False), state)
+        after = nx.single_source_shortest_path_length(graph, state)
+        prev = min(((k, -values[u]) for u, k in before.items() if u in known and kinds[u] != "failing"), default=None)
+        nxt = min(((m, values[d]) for d, m in after.items() if d in known and kinds[d] != "failing"), default=None)
+        low = -prev[1] if prev is not None else bottom
+        if nxt is None or prev is None:
+            out[state] = low
+            continue
+        k, m = prev[0], nxt[0]
+        out[state] = low + (nxt[1] - low) * k / (k + m)
+    return out
 
 
 def _into_failing(target: RewardMachine) -> torch.Tensor:
