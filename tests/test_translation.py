@@ -316,6 +316,9 @@ def test_cli_match_json_and_failure():
         "proposition_map": {"a": "F", "c": "A", "e": "B", "f": "C", "g": "D"},
         "score": 1.0,
     }
+    text = nrt("match", machine_file("NChain-F"), machine_file("SparseAnt"))
+    assert "target state 5 -> source state 6" in text.stdout.splitlines()
+    assert "target proposition 'a' -> source proposition 'F'" in text.stdout.splitlines()
     fail = nrt("match", machine_file("NChain-5"), machine_file("SparseAnt"))
     assert fail.returncode == 1 and "no isomorphic or homomorphic match" in fail.stderr
     approx = nrt("match", machine_file("NChain-5"), machine_file("SparseAnt"), "--json", "--approximate")

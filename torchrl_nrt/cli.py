@@ -219,9 +219,9 @@ def _match(args: argparse.Namespace) -> int:
         return 0
     print(f"kind:  {found.kind} (score {found.score})")
     for t, s in found.state_map.items():
-        print(f"state {t} -> {s if s is not None else '-'}")
+        print(f"target state {t} -> {f'source state {s}' if s is not None else 'unmapped'}")
     for t, s in found.proposition_map.items():
-        print(f"proposition {t} -> {s if s is not None else '-'}")
+        print(f"target proposition {t!r} -> {f'source proposition {s!r}' if s is not None else 'unmapped'}")
     return 0
 
 
