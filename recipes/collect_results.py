@@ -16,12 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_results import plot_headlines, plot_runs, read_rows  # noqa: E402
-from results_table import blocks, replace_block  # noqa: E402
+from plot_results import plot_headlines, plot_runs, read_rows
+from results_table import blocks, replace_block
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "results"
 

@@ -21,22 +21,20 @@ import sys
 from pathlib import Path
 
 import torch
+from offpolicy_loop import train_offpolicy
 from tensordict.nn import TensorDictSequential
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from offpolicy_loop import train_offpolicy  # noqa: E402
-from utils_common import load_config, make_run_dir, setup_torch  # noqa: E402
-from utils_dqn import (  # noqa: E402  (the recipe's own helpers, next to this file)
+from utils_common import load_config, make_run_dir, setup_torch
+from utils_dqn import (
     DQN_VARIANTS,
     evaluate_batched,
     make_nchain_env,
     make_qvalue_actor,
     uses_translation,
 )
-from utils_ppo import accepting_indices, maybe_translate, target_machine  # noqa: E402
+from utils_ppo import accepting_indices, maybe_translate, target_machine
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 

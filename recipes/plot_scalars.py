@@ -15,11 +15,9 @@ from __future__ import annotations
 
 import argparse
 import csv
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_results import pyplot, save_figure  # noqa: E402
+from plot_results import pyplot, save_figure
 
 
 def scalar_file(run_dir: Path, name: str) -> Path:

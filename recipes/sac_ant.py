@@ -21,14 +21,12 @@ import sys
 from pathlib import Path
 
 import torch
+from offpolicy_loop import train_offpolicy
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SACLoss, SoftUpdate
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from offpolicy_loop import train_offpolicy  # noqa: E402
-from utils_common import load_config, make_run_dir, setup_torch  # noqa: E402
-from utils_dqn import uses_translation  # noqa: E402
-from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this file)
+from utils_common import load_config, make_run_dir, setup_torch
+from utils_dqn import uses_translation
+from utils_ppo import (
     accepting_indices,
     evaluation,
     make_target_env,
@@ -36,7 +34,7 @@ from utils_ppo import (  # noqa: E402  (the recipe's own helpers, next to this f
     observation_stats,
     target_machine,
 )
-from utils_sac import SAC_VARIANTS, make_sac_models  # noqa: E402
+from utils_sac import SAC_VARIANTS, make_sac_models
 
 CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
 

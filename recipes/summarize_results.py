@@ -14,12 +14,10 @@ Run::
 from __future__ import annotations
 
 import argparse
-import sys
 from collections import defaultdict
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_results import read_rows  # noqa: E402
+from plot_results import read_rows
 
 DEFAULT = Path(__file__).resolve().parent.parent / "docs" / "results" / "results.json"
 HEADER = (
