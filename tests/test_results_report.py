@@ -67,3 +67,16 @@ def test_headline_figures_have_few_lines_and_fixed_colours(report, tmp_path):
                 assert "/" not in label  # shipped defaults only
                 assert colour == plot_results.COLOURS[label.split(" (")[0]]
     plt.close("all")
+
+
+def test_every_study_factor_draws_from_rows_that_exist(report, tmp_path):
+    plot_results, results_table = report
+    import plot_study
+
+    rows = plot_results.read_rows([results_table.RESULTS])
+    for name, (_, settings) in plot_study.FACTORS.items():
+        missing = [(task, variant) for task, variant, _ in settings if not plot_results.seed_curves(rows, task, variant)]
+        assert missing == [], f"factor {name}: no rows for {missing}"
+        assert plot_study.plot_factor(rows, name, tmp_path / f"{name}.png").stat().st_size > 0
+    with pytest.raises(SystemExit, match=r"factor 'fraction': no rows for any of \[\('SparseHalfCheetah'"):
+        plot_study.plot_factor([], "fraction", tmp_path / "none.png")

@@ -618,3 +618,49 @@ def test_every_target_checkpoint_pays_under_progress_shaping(n, m):
     assert [values_u for u, values_u in enumerate(paper.potentials.tolist()) if found.state_map[u] is None] == [0.0] * (
         list(found.state_map.values()).count(None)
     )  # the paper's reading keeps unmapped states at 0
+
+
+def _chain_with_extras(rng: random.Random, length: int, props: str, trap: bool) -> RewardMachine:
+    """A chain to an accepting state, a few random forward edges, and (``trap``) a failing terminal reachable from every inner state."""
+    lines = ["0", f"[{length}, {length + 1}]" if trap else f"[{length}]"]
+    for i in range(length):
+        lines.append(f"({i}, {i + 1}, '{props[i]}', ConstantRewardFunction({1000 if i == length - 1 else 0}))")
+        if trap:
+            lines.append(f"({i}, {length + 1}, 'z', ConstantRewardFunction(-10))")
+        if i + 2 < length and rng.random() < 0.3:
+            lines.append(f"({i}, {i + 2}, '{props[i + 1]}&{props[i]}', ConstantRewardFunction(0))")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return RewardMachine.from_text("\n".join(lines))
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_approximate_match_keeps_kinds_and_depth_order(seed):
+    rng = random.Random(seed)
+    trap_in_source = seed % 2 == 0
+    source = _chain_with_extras(rng, rng.randint(2, 6), "abcdefgh", trap=trap_in_source)
+    target = _chain_with_extras(rng, rng.randint(2, 6), "pqrstuvw", trap=not trap_in_source)
+    found = approximate_match(source, target)
+    k_src, k_tgt = state_kinds(source), state_kinds(target)
+    for t, s in found.state_map.items():
+        if s is None:
+            continue
+        assert k_src[s] != "failing" and k_tgt[t] != "failing"  # the trap is on one side only: never matched
+        assert k_src[s] == k_tgt[t] or (k_tgt[t] == "inner" and k_src[s] == "initial")
+    assert found.state_map[target.initial_state] == source.initial_state
+    g_src, g_tgt = transition_graph(source), transition_graph(target)
+    d_src = nx.single_source_shortest_path_length(g_src, source.initial_state)
+    d_tgt = nx.single_source_shortest_path_length(g_tgt, target.initial_state)
+    for u, v in g_tgt.edges:
+        a, b = found.state_map[u], found.state_map[v]
+        if d_tgt.get(v) == d_tgt.get(u, -2) + 1 and a is not None and b is not None:
+            assert d_src[b] >= d_src[a], (found.state_map, u, v)
+    lines = found.explain(source, target)
+    assert len([line for line in lines if line.startswith("target edge")]) == g_tgt.number_of_edges()
+
+
+def test_approximate_match_leaves_the_trap_out_when_the_target_has_none():
+    found = approximate_match(load_rm("SignWithTrap"), load_rm("SparseAnt"))
+    assert 4 not in found.state_map.values()  # SignWithTrap's trap
+    assert found.state_map[5] == 3  # accepting to accepting
+    assert "target edge 0 -> 1: kept as source edge 0 -> 1" in found.explain(load_rm("SignWithTrap"), load_rm("SparseAnt"))

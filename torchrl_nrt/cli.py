@@ -4,7 +4,7 @@ Usage::
 
     nrt check FILE [--strict] [--json] [--env NAME] [--propositions a,b,c] [--exclusive a,c ...]
     nrt draw FILE -o OUT.png [--match TARGET [--approximate]]
-    nrt match SOURCE TARGET [--json] [--approximate]
+    nrt match SOURCE TARGET [--json] [--approximate] [--explain]
     nrt translate --source ARTIFACT.json --target TARGET.rm -o TABLE.json [--shaping auto|progress|paper] [--gamma G]
                   [--scale S] [--fraction F] [--failure P] [--terminal-potential keep|zero] [--approximate]
     nrt generate --env-description FILE --base-url URL --model NAME -o OUT_DIR [--key NAME[:SIZE][=TEXT] ...]
@@ -87,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     matcher.add_argument("target", help="the target machine (.rm)")
     matcher.add_argument("--json", action="store_true", help="print one JSON object")
     matcher.add_argument("--approximate", action="store_true", help="fall back to an approximate map")
+    matcher.add_argument("--explain", action="store_true", help="also say which target edges the map keeps")
     trans = sub.add_parser("translate", help="write the target's translated reward table")
     trans.add_argument("--source", required=True, help="a source artifact (JSON, from the source recipe)")
     trans.add_argument("--target", required=True, help="the target machine (.rm)")
@@ -213,15 +214,18 @@ def _draw(args: argparse.Namespace) -> int:
 def _match(args: argparse.Namespace) -> int:
     from torchrl_nrt.translation import match
 
-    found = match(_read(args.source), _read(args.target), approximate=args.approximate)
+    source, target = _read(args.source), _read(args.target)
+    found = match(source, target, approximate=args.approximate)
     if args.json:
-        print(json.dumps(found.to_json()))
+        print(json.dumps({**found.to_json(), "explanation": found.explain(source, target)} if args.explain else found.to_json()))
         return 0
     print(f"kind:  {found.kind} (score {found.score})")
     for t, s in found.state_map.items():
         print(f"target state {t} -> {f'source state {s}' if s is not None else 'unmapped'}")
     for t, s in found.proposition_map.items():
         print(f"target proposition {t!r} -> {f'source proposition {s!r}' if s is not None else 'unmapped'}")
+    if args.explain:
+        print(*found.explain(source, target), sep="\n")
     return 0
 
 

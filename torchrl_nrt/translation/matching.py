@@ -15,8 +15,13 @@ A match maps every **target** state to a source state (``state_map``), kinds kep
   skipping stages). When the target is the larger machine, its states outside the image map to
   ``None`` (they keep their own rewards, Eq. 9).
 * **approximate**: an assignment on structural features (depth from the initial state, distance
-  to an accepting state, kind, degrees; scipy's Hungarian solver), with ``score`` the share of the
-  smaller machine's edges preserved.
+  to an accepting state, degrees; scipy's Hungarian solver) that keeps kinds: initial to initial,
+  accepting to accepting, failing to failing, an inner state to an inner state or the initial one,
+  never to a terminal (a state without a partner of its kind stays unmapped); then, along the
+  target's shortest paths from its initial state, a state whose image lies shallower in the
+  source than the image of the state before it is left unmapped, so depth never decreases along
+  a path. ``score`` is the share of the smaller machine's edges preserved; :meth:`RMMatch.explain`
+  lists the kept and the lost ones.
 
 Among several exact matches the choice is deterministic: the one whose proposition map is most
 consistent (see :func:`proposition_map`), then the lexicographically smallest list of source
@@ -84,6 +89,22 @@ class RMMatch:
     state_map: dict[int, int | None]
     proposition_map: dict[str, str | None] = field(default_factory=dict)
     score: float = 1.0
+
+    def explain(self, source: RewardMachine, target: RewardMachine) -> list[str]:
+        """One line per target edge between distinct states (kept or not) and per unmapped target state."""
+        g_src, g_tgt = transition_graph(source), transition_graph(target)
+        lines = []
+        for u, v in sorted(g_tgt.edges):
+            a, b = self.state_map.get(u), self.state_map.get(v)
+            if a is None or b is None:
+                gone = [f"target state {x}" for x, y in ((u, a), (v, b)) if y is None]
+                lines.append(f"target edge {u} -> {v}: not kept ({' and '.join(gone)} unmapped)")
+            elif a == b or g_src.has_edge(a, b):
+                lines.append(f"target edge {u} -> {v}: kept as source edge {a} -> {b}" if a != b else f"target edge {u} -> {v}: both ends on source state {a}")
+            else:
+                lines.append(f"target edge {u} -> {v}: not kept (source states {a} -> {b} share no edge)")
+        lines += [f"target state {t}: unmapped" for t, s in self.state_map.items() if s is None]
+        return lines
 
     def to_json(self) -> dict[str, object]:
         """The JSON form printed by ``nrt match --json``."""
@@ -286,25 +307,56 @@ def _features(graph: nx.DiGraph) -> dict[int, np.ndarray]:
         for n, d in nx.single_source_shortest_path_length(graph.reverse(copy=False), g).items():
             to_goal[n] = min(d, to_goal.get(n, d))
     far = len(graph) + 1
-    kinds = ("initial", "accepting", "failing", "inner")
-    out = {}
-    for n, kind in graph.nodes(data="kind"):
-        onehot = [10.0 * (kind == k) for k in kinds]  # kinds dominate the cost
-        out[n] = np.array([depth.get(n, far), to_goal.get(n, far), graph.in_degree(n), graph.out_degree(n), *onehot])
-    return out
+    return {
+        n: np.array([2.0 * depth.get(n, far), to_goal.get(n, far), graph.in_degree(n), graph.out_degree(n)])
+        for n in graph
+    }
+
+
+#: target kind -> the source kinds it may map to
+_ALLOWED = {"initial": ("initial",), "accepting": ("accepting",), "failing": ("failing",), "inner": ("inner", "initial")}
+_FORBIDDEN = 1e9
+
+
+def _keep_depth_order(g_src: nx.DiGraph, g_tgt: nx.DiGraph, state_map: dict[int, int | None]) -> None:
+    """Unmaps, in place, target states whose image is shallower than the image of a state before them.
+
+    "Before" is along the target's shortest paths from its initial state (edges ``u -> v`` with
+    ``depth(v) = depth(u) + 1``), visited in depth order, so unmapping one state lets its
+    successors compare with the images further back.
+    """
+    src_depth = nx.single_source_shortest_path_length(g_src, _initial(g_src))
+    tgt_depth = nx.single_source_shortest_path_length(g_tgt, _initial(g_tgt))
+    far = len(g_src) + 1
+    floor: dict[int, int] = {}  # the deepest image depth on a shortest path up to each target state
+    for v in sorted(tgt_depth, key=lambda n: (tgt_depth[n], n)):
+        before = [u for u in g_tgt.predecessors(v) if tgt_depth.get(u, -2) == tgt_depth[v] - 1]
+        bound = max((floor[u] for u in before), default=0)
+        image = state_map.get(v)
+        if image is not None and src_depth.get(image, far) < bound:
+            state_map[v] = None
+            image = None
+        floor[v] = bound if image is None else max(bound, src_depth.get(image, far))
 
 
 def approximate_match(source: RewardMachine, target: RewardMachine) -> RMMatch:
-    """An assignment of target states to source states on structural features; ``score`` = edges preserved."""
+    """A kind-keeping assignment of target states to source states; ``score`` = edges preserved."""
     from scipy.optimize import linear_sum_assignment
 
     g_src, g_tgt = transition_graph(source), transition_graph(target)
     f_src, f_tgt = _features(g_src), _features(g_tgt)
     src, tgt = list(g_src), list(g_tgt)
-    cost = np.array([[np.abs(f_tgt[t] - f_src[s]).sum() for s in src] for t in tgt])
+    kind_s, kind_t = nx.get_node_attributes(g_src, "kind"), nx.get_node_attributes(g_tgt, "kind")
+    cost = np.array(
+        [
+            [np.abs(f_tgt[t] - f_src[s]).sum() if kind_s[s] in _ALLOWED[kind_t[t]] else _FORBIDDEN for s in src]
+            for t in tgt
+        ]
+    )
     rows, cols = linear_sum_assignment(cost)
     state_map: dict[int, int | None] = {t: None for t in tgt}
-    state_map.update({tgt[r]: src[c] for r, c in zip(rows, cols)})
+    state_map.update({tgt[r]: src[c] for r, c in zip(rows, cols) if cost[r, c] < _FORBIDDEN})
+    _keep_depth_order(g_src, g_tgt, state_map)
     small = g_tgt if len(g_tgt) <= len(g_src) else g_src
     kept = sum(
         1
