@@ -15,6 +15,8 @@ Run::
 
     python recipes/plot_results.py outputs/*/results.jsonl -o docs/results/curves.png
     python recipes/plot_results.py docs/results/results.json --headline docs/results
+    python recipes/plot_results.py --all       # every committed figure from docs/results/results.json:
+                                               # curves.png, the headline figures, the study's (plot_study.py)
 """
 
 from __future__ import annotations
@@ -165,10 +167,22 @@ def save_figure(fig: Figure, out: Path, dpi: int) -> Path:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("files", nargs="+", type=Path)
+    parser.add_argument("files", nargs="*", type=Path)
     parser.add_argument("-o", "--out", type=Path, default=Path("curves.png"))
     parser.add_argument("--headline", type=Path, default=None, help="draw the headline figures into this folder")
+    parser.add_argument("--all", action="store_true", help="redraw every committed figure from docs/results/results.json")
     args = parser.parse_args()
+    if args.all:
+        import plot_study
+
+        docs = Path(__file__).resolve().parent.parent / "docs"
+        rows = read_rows([docs / "results" / "results.json"])
+        print(plot_runs([docs / "results" / "results.json"], docs / "results" / "curves.png"))
+        print(*plot_headlines(rows, docs / "results"), sep="\n")
+        print(*(plot_study.plot_factor(rows, name, docs / f"study_{name}.png") for name in plot_study.FACTORS), sep="\n")
+        return
+    if not args.files:
+        parser.error("give results files, or --all")
     if args.headline is not None:
         for path in plot_headlines(read_rows(args.files), args.headline):
             print(path)
