@@ -26,6 +26,7 @@ from plot_results import plot_runs
 from utils_common import (
     Progress,
     append_result,
+    compile_enabled,
     evaluate_checkpoint,
     load_checkpoint,
     load_config,
@@ -75,7 +76,8 @@ def main(argv: list[str]) -> dict[str, float]:
     actor, critic = make_models(cfg, train_env)
     loss_module, advantage = make_ppo_loss(cfg, actor, critic)
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=1e-5, fused=True)
-    update = make_update(loss_module, optim, cfg.optim.max_grad_norm, compile=cfg.compile)
+    compiled = compile_enabled(cfg)
+    update = make_update(loss_module, optim, cfg.optim.max_grad_norm, compile=compiled)
 
     frames = 0
     if cfg.checkpoint.resume:
@@ -88,7 +90,7 @@ def main(argv: list[str]) -> dict[str, float]:
     remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
     make_train_env = functools.partial(make_target_env, cfg, table, stats, cfg.seed, num_envs=cfg.env.num_envs)
     collector = make_collector(
-        cfg, make_train_env, train_env, actor, compile_policy=cfg.compile,
+        cfg, make_train_env, train_env, actor, compile_policy=compiled,
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
     )  # fmt: skip
     logger = make_logger(cfg, run_dir, exp_name)

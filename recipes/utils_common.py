@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import datetime
 import json
+import os
+import shutil
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -63,6 +65,16 @@ def setup_torch(cfg: Config) -> None:
     torch.manual_seed(cfg.seed)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
+
+
+def compile_enabled(cfg: Config) -> bool:
+    """``compile``, unless no C++ compiler is on ``PATH`` (torch.compile builds C++ for the CPU): then ``False``, said once."""
+    if not cfg.compile:
+        return False
+    if any(shutil.which(name) for name in (os.environ.get("CXX", "g++"), "c++", "clang++")):
+        return True
+    print("compile=true: torch.compile needs a C++ compiler on PATH (none found, set CXX or install g++); training eagerly")
+    return False
 
 
 class Progress:

@@ -54,3 +54,16 @@ def test_ppo_ant_main_in_process(recipes, tmp_path):
     # the learning rate fell linearly over the 2 batches x 2 epochs x 4 mini-batches
     lr = [float(line.split(",")[1]) for line in (run / run.name / "scalars" / "train" / "lr.csv").read_text().splitlines()]
     assert lr == pytest.approx([3e-4 * 0.5, 0.0])
+
+
+def test_compile_falls_back_without_a_compiler(recipes, monkeypatch, capsys):
+    from utils_common import compile_enabled, load_config
+    from utils_ppo import VARIANTS
+
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", [], VARIANTS)
+    assert cfg.compile is True
+    monkeypatch.setenv("PATH", "")
+    monkeypatch.delenv("CXX", raising=False)
+    assert compile_enabled(cfg) is False
+    assert "torch.compile needs a C++ compiler on PATH" in capsys.readouterr().out
+    assert compile_enabled(load_config(RECIPES / "config_ppo_ant.yaml", ["compile=false"], VARIANTS)) is False
