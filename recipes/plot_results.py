@@ -27,7 +27,7 @@ from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -121,6 +121,23 @@ def mean_and_error(curves: dict[int, dict[int, float]]) -> tuple[list[int], list
     return frames, means, errors
 
 
+def draw_success(ax: Any, curves: dict[int, dict[int, float]], label: str, colour: str | None = None) -> None:
+    """One success curve on ``ax``: the mean over seeds, a band of ± one standard error, the seeds in the label."""
+    frames, mean, error = mean_and_error(curves)
+    (line,) = ax.plot(frames, mean, color=colour, lw=2, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
+    low = [m - e for m, e in zip(mean, error)]
+    high = [m + e for m, e in zip(mean, error)]
+    ax.fill_between(frames, low, high, color=line.get_color(), alpha=0.2, lw=0)
+
+
+def style_success_panel(ax: Any, title: str, legend_size: int) -> None:
+    """Title, axes (success 0–1, frames in thousands), grid and legend of a success panel."""
+    ax.set(title=title, xlabel="frames", ylabel="evaluation success rate", ylim=(-0.03, 1.03))
+    ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=legend_size, loc="upper left")
+
+
 def plot_headline(rows: list[dict], task: str, out: Path) -> Path | None:
     """The headline figure of ``task``: one panel per algorithm family with runs; ``None`` if there are none."""
     families = [
@@ -133,17 +150,8 @@ def plot_headline(rows: list[dict], task: str, out: Path) -> Path | None:
     fig, axes = plt.subplots(1, len(families), figsize=(5.2 * len(families), 3.6), squeeze=False)
     for ax, (family, variants) in zip(axes[0], families):
         for variant in variants:
-            curves = seed_curves(rows, task, variant)
-            frames, mean, error = mean_and_error(curves)
-            colour = COLOURS[variant]
-            ax.plot(frames, mean, color=colour, lw=2, label=f"{variant} ({len(curves)} seed{'s' * (len(curves) > 1)})")
-            low = [m - e for m, e in zip(mean, error)]
-            high = [m + e for m, e in zip(mean, error)]
-            ax.fill_between(frames, low, high, color=colour, alpha=0.2, lw=0)
-        ax.set(title=f"{task}: {family}", xlabel="frames", ylabel="evaluation success rate", ylim=(-0.03, 1.03))
-        ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=9, loc="upper left")
+            draw_success(ax, seed_curves(rows, task, variant), variant, COLOURS[variant])
+        style_success_panel(ax, f"{task}: {family}", legend_size=9)
     caption = "mean over the seeds evaluated at each point; band: ± one standard error"
     fig.text(0.5, 0.005, caption, ha="center", fontsize=8)
     return save_figure(fig, out, dpi=100)

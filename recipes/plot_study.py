@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from plot_results import mean_and_error, pyplot, read_rows, save_figure, seed_curves
+from plot_results import draw_success, pyplot, read_rows, save_figure, seed_curves, style_success_panel
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -81,15 +81,8 @@ def plot_factor(rows: list[dict], name: str, out: Path) -> Path:
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.6), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         for _, variant, label in (s for s in present if s[0] == task):
-            curves = seed_curves(rows, task, variant)
-            frames, mean, error = mean_and_error(curves)
-            (line,) = ax.plot(frames, mean, lw=2, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
-            ax.fill_between(frames, [m - e for m, e in zip(mean, error)], [m + e for m, e in zip(mean, error)],
-                            color=line.get_color(), alpha=0.2, lw=0)  # fmt: skip
-        ax.set(title=task, xlabel="frames", ylabel="evaluation success rate", ylim=(-0.03, 1.03))
-        ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper left")
+            draw_success(ax, seed_curves(rows, task, variant), label)
+        style_success_panel(ax, task, legend_size=8)
     fig.suptitle(title)
     return save_figure(fig, out, dpi=100)
 
