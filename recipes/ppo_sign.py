@@ -48,6 +48,7 @@ from utils_ppo import (
     make_ppo_loss,
     make_update,
     maybe_translate,
+    ppo_epochs,
     target_machine,
     train_metrics,
     uses_translation,
@@ -111,16 +112,7 @@ def main(argv: list[str]) -> dict[str, float]:
         metrics = train_metrics(data, num_states, accepting, table is not None)
         visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
         data["next", "train_reward"] = data["next", reward_key] * cfg.loss.reward_scale
-        for _ in range(cfg.loss.ppo_epochs):
-            with torch.no_grad():
-                advantage(data)
-            flat = data.select(*loss_module.in_keys, "advantage", "value_target", strict=False).reshape(-1)
-            for index in torch.randperm(flat.numel())[: mini_batches * cfg.loss.mini_batch_size].split(cfg.loss.mini_batch_size):
-                losses = update(flat[index])
-                updates += 1
-                if cfg.optim.anneal_lr:  # linear decay to 0 over the whole run
-                    for group in optim.param_groups:
-                        group["lr"] = cfg.optim.lr * max(0.0, 1 - updates / max(total_updates, 1))
+        losses, updates = ppo_epochs(cfg, data, advantage, loss_module, update, optim, updates, total_updates)
         collector.update_policy_weights_()
 
         metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_")})

@@ -233,6 +233,36 @@ def make_update(
     return update
 
 
+def ppo_epochs(
+    cfg: Config,
+    data: TensorDictBase,
+    advantage: GAE,
+    loss_module: ClipPPOLoss,
+    update: Callable[[TensorDictBase], TensorDictBase],
+    optim: torch.optim.Optimizer,
+    updates: int,
+    total_updates: int,
+) -> tuple[TensorDictBase, int]:
+    """``loss.ppo_epochs`` passes over one collected batch: GAE, then shuffled mini-batches of the flat batch.
+
+    After each gradient step the learning rate decays linearly to 0 over ``total_updates`` (with
+    ``optim.anneal_lr``). Returns the last mini-batch's loss terms and the updated step count.
+    """
+    size = cfg.loss.mini_batch_size
+    mini_batches = cfg.collector.frames_per_batch // size
+    for _ in range(cfg.loss.ppo_epochs):
+        with torch.no_grad():
+            advantage(data)
+        flat = data.select(*loss_module.in_keys, "advantage", "value_target", strict=False).reshape(-1)
+        for index in torch.randperm(flat.numel())[: mini_batches * size].split(size):
+            losses = update(flat[index])
+            updates += 1
+            if cfg.optim.anneal_lr:
+                for group in optim.param_groups:
+                    group["lr"] = cfg.optim.lr * max(0.0, 1 - updates / max(total_updates, 1))
+    return losses, updates
+
+
 def accepting_indices(cfg: Config) -> list[int]:
     """State indices of the target machine's accepting states."""
     rm = target_machine(cfg)[0]
