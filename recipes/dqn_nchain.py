@@ -21,40 +21,49 @@ import sys
 from pathlib import Path
 
 import torch
-from offpolicy_loop import train_offpolicy
+import tqdm
+from plot_results import plot_runs
 from tensordict.nn import TensorDictSequential
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
-from utils_common import load_config, make_run_dir, setup_torch
-from utils_dqn import (
-    DQN_VARIANTS,
-    evaluate_batched,
-    make_nchain_env,
-    make_qvalue_actor,
-    uses_translation,
+from utils_common import (
+    Progress,
+    append_result,
+    evaluate_checkpoint,
+    load_checkpoint,
+    load_config,
+    log_metrics,
+    make_collector,
+    make_logger,
+    make_run_dir,
+    result_row,
+    results_file,
+    save_checkpoint,
+    setup_torch,
 )
-from utils_ppo import accepting_indices, maybe_translate, target_machine
+from utils_dqn import DQN_VARIANTS, evaluate_batched, make_nchain_env, make_qvalue_actor, uses_translation
+from utils_ppo import accepting_indices, maybe_translate, target_machine, train_metrics
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 
 
-def main(argv: list[str]) -> None:
+def main(argv: list[str]) -> dict[str, float]:
     cfg = load_config(CONFIG, argv, DQN_VARIANTS)
     setup_torch(cfg)
     exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation
     table = maybe_translate(cfg, uses_translation(cfg.variant))
-
-    # ---------------------------------------------------------------- envs
-    make_train_env = functools.partial(make_nchain_env, cfg, table, cfg.env.num_envs)
-    train_env = make_train_env()
-    eval_env = make_nchain_env(cfg, table, cfg.eval.episodes)
     accepting = accepting_indices(cfg)
     num_states = len(target_machine(cfg)[0].states)
 
-    # ---------------------------------------------------------------- models, loss, optimiser
+    # ---------------------------------------------------------------- envs: a batch of chains to train, one per evaluation episode
+    make_train_env = functools.partial(make_nchain_env, cfg, table, cfg.env.num_envs)
+    train_env = make_train_env()
+    eval_env = make_nchain_env(cfg, table, cfg.eval.episodes)
+
+    # ---------------------------------------------------------------- models, loss, optimiser, replay buffer
     actor = make_qvalue_actor(cfg, train_env)  # greedy: evaluation
     greedy = EGreedyModule(
         actor.spec,
@@ -73,38 +82,79 @@ def main(argv: list[str]) -> None:
         target_updater = SoftUpdate(loss_module, tau=cfg.loss.tau)
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size)
-
     state = {"loss": loss_module, "optim": optim, "exploration": greedy}
+    saved_buffer = buffer if cfg.checkpoint.buffer else None
 
-    def update(batch_frames: int) -> tuple[int, dict[str, float]]:
-        greedy.step(batch_frames)  # ε anneals over the frames after the random ones
-        for _ in range(cfg.loss.num_updates):
-            out = loss_module(buffer.sample())
-            optim.zero_grad()
-            out["loss"].backward()
-            torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
-            optim.step()
-            target_updater.step()
-        return cfg.loss.num_updates, {"train/loss": float(out["loss"].detach())}
+    frames = 0
+    if cfg.checkpoint.resume:
+        frames, restored = load_checkpoint(cfg.checkpoint.resume, state, saved_buffer)
+        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames (buffer {'restored' if restored else 'empty'})")
+    evaluate = functools.partial(evaluate_batched, eval_env, actor, cfg.env.max_steps, accepting)
+    if cfg.eval.only:
+        return evaluate_checkpoint(cfg, run_dir, frames, evaluate)
 
-    # ---------------------------------------------------------------- the loop (offpolicy_loop.train_offpolicy)
-    train_offpolicy(
-        cfg,
-        run_dir,
-        exp_name,
-        make_train_env,
-        train_env,
-        explore,
-        state,
-        buffer,
-        update,
-        lambda: evaluate_batched(eval_env, actor, cfg.env.max_steps, accepting),
-        accepting=accepting,
-        num_states=num_states,
-        shaped=table is not None,
-        batch_metrics=lambda: {"train/epsilon": float(greedy.eps)},
-        postfix=lambda: {"eps": round(float(greedy.eps), 3)},
-    )
+    # ---------------------------------------------------------------- collector, logger, schedule
+    remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
+    collector = make_collector(
+        cfg, make_train_env, train_env, explore,
+        frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
+        init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,  # a resume refills with its policy
+    )  # fmt: skip
+    logger = make_logger(cfg, run_dir, exp_name)
+    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
+    curve = run_dir / "learning_curve.png"
+    progress = Progress(cfg.collector.total_frames, frames, {"results": results, "curve": curve, "checkpoint": run_dir / "checkpoint.pt"})
+    warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
+    updates = 0
+    next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
+    visited = torch.zeros(num_states, dtype=torch.bool)
+    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
+
+    # ---------------------------------------------------------------- training loop
+    for data in collector:
+        frames += data.numel()
+        metrics = train_metrics(data, num_states, accepting, table is not None)
+        visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
+        buffer.extend(data.reshape(-1))
+        if len(buffer) >= warmup:
+            greedy.step(data.numel())  # ε anneals over the frames after the random ones
+            for _ in range(cfg.loss.num_updates):
+                out = loss_module(buffer.sample())
+                optim.zero_grad()
+                out["loss"].backward()
+                torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
+                optim.step()
+                target_updater.step()
+                updates += 1
+            metrics["train/loss"] = float(out["loss"].detach())
+        collector.update_policy_weights_()
+
+        metrics.update({"train/updates": updates, "train/epsilon": float(greedy.eps), "rm/coverage": float(visited.float().mean())})
+        metrics.update({"time/fps": progress.fps(frames), "time/elapsed": progress.elapsed()})
+        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
+            metrics.update(evaluate())
+            append_result(results, result_row(cfg, frames, metrics))
+            next_eval += cfg.eval.interval
+        if frames >= next_ckpt:
+            save_checkpoint(run_dir, state, frames, saved_buffer)
+            next_ckpt += cfg.checkpoint.every
+        log_metrics(logger, metrics, frames)
+        bar.update(data.numel())
+        bar.set_postfix(success=metrics.get("eval/success_rate", "-"), eps=round(float(greedy.eps), 3), refresh=False)
+    bar.close()
+    collector.shutdown()
+
+    # ---------------------------------------------------------------- final evaluation, checkpoint, curve
+    final = evaluate()
+    append_result(results, result_row(cfg, frames, final))
+    log_metrics(logger, final, frames)
+    save_checkpoint(run_dir, state, frames, saved_buffer)
+    plot_runs([results], curve, title=exp_name)
+    print(progress.line(frames, final))
+    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.3f} after {frames} frames")
+    print(f"results: {results}; curve: {curve}")
+    return final
+
 
 if __name__ == "__main__":
     main(sys.argv[1:])

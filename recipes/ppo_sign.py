@@ -34,6 +34,7 @@ from utils_common import (
     evaluate_checkpoint,
     load_checkpoint,
     load_config,
+    log_metrics,
     make_collector,
     make_logger,
     make_run_dir,
@@ -126,9 +127,7 @@ def main(argv: list[str]) -> dict[str, float]:
         if frames >= next_ckpt:
             save_checkpoint(run_dir, {"loss": loss_module, "optim": optim}, frames)
             next_ckpt += cfg.checkpoint.every
-        if logger is not None:
-            for key, value in metrics.items():
-                logger.log_scalar(key, value, step=frames)
+        log_metrics(logger, metrics, frames)
         bar.update(data.numel())
         bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"))
     bar.close()

@@ -21,10 +21,25 @@ import sys
 from pathlib import Path
 
 import torch
-from offpolicy_loop import train_offpolicy
+import tqdm
+from plot_results import plot_runs
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SACLoss, SoftUpdate
-from utils_common import load_config, make_run_dir, setup_torch
+from utils_common import (
+    Progress,
+    append_result,
+    evaluate_checkpoint,
+    load_checkpoint,
+    load_config,
+    log_metrics,
+    make_collector,
+    make_logger,
+    make_run_dir,
+    result_row,
+    results_file,
+    save_checkpoint,
+    setup_torch,
+)
 from utils_dqn import uses_translation
 from utils_ppo import (
     accepting_indices,
@@ -33,29 +48,30 @@ from utils_ppo import (
     maybe_translate,
     observation_stats,
     target_machine,
+    train_metrics,
 )
 from utils_sac import SAC_VARIANTS, make_sac_models
 
 CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
 
 
-def main(argv: list[str]) -> None:
+def main(argv: list[str]) -> dict[str, float]:
     cfg = load_config(CONFIG, argv, SAC_VARIANTS)
     setup_torch(cfg)
     exp_name, run_dir = make_run_dir(cfg)
 
     # ---------------------------------------------------------------- reward translation
     table = maybe_translate(cfg, uses_translation(cfg.variant))
-
-    # ---------------------------------------------------------------- envs
-    stats = observation_stats(cfg, cfg.seed)
-    make_train_env = functools.partial(make_target_env, cfg, table, stats, cfg.seed)
-    train_env = make_train_env()
-    eval_env = make_target_env(cfg, table, stats, cfg.seed + 10_000)
     accepting = accepting_indices(cfg)
     num_states = len(target_machine(cfg)[0].states)
 
-    # ---------------------------------------------------------------- models, loss, optimiser
+    # ---------------------------------------------------------------- envs
+    stats = observation_stats(cfg, cfg.seed)  # a fixed observation normalisation shared by every env
+    make_train_env = functools.partial(make_target_env, cfg, table, stats, cfg.seed)
+    train_env = make_train_env()
+    eval_env = make_target_env(cfg, table, stats, cfg.seed + 10_000, num_envs=cfg.eval.episodes)
+
+    # ---------------------------------------------------------------- models, loss, optimiser, replay buffer
     actor, qvalue = make_sac_models(cfg, train_env)
     loss_module = SACLoss(
         actor,
@@ -72,41 +88,81 @@ def main(argv: list[str]) -> None:
     target_updater = SoftUpdate(loss_module, tau=cfg.loss.tau)
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size)
-
     state = {"loss": loss_module, "optim": optim}
+    saved_buffer = buffer if cfg.checkpoint.buffer else None
 
-    def update(batch_frames: int) -> tuple[int, dict[str, float]]:
-        steps = max(int(batch_frames * cfg.loss.utd_ratio), 1)
-        for _ in range(steps):
-            out = loss_module(buffer.sample())
-            loss = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
-            optim.zero_grad()
-            loss.backward()
-            if cfg.optim.max_grad_norm > 0:
-                torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
-            optim.step()
-            target_updater.step()
-        metrics = {f"train/{k}": float(v.detach()) for k, v in out.items() if k.startswith("loss_")}
-        metrics["train/alpha"] = float(out["alpha"].detach())
-        metrics["train/entropy"] = float(out["entropy"].detach())
-        return steps, metrics
+    frames = 0
+    if cfg.checkpoint.resume:
+        frames, restored = load_checkpoint(cfg.checkpoint.resume, state, saved_buffer)
+        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames (buffer {'restored' if restored else 'empty'})")
+    if cfg.eval.only:
+        return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, actor, accepting))
 
-    # ---------------------------------------------------------------- the loop (offpolicy_loop.train_offpolicy)
-    train_offpolicy(
-        cfg,
-        run_dir,
-        exp_name,
-        make_train_env,
-        train_env,
-        actor,
-        state,
-        buffer,
-        update,
-        lambda: evaluation(cfg, eval_env, actor, accepting),
-        accepting=accepting,
-        num_states=num_states,
-        shaped=table is not None,
-    )
+    # ---------------------------------------------------------------- collector, logger, schedule
+    remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
+    collector = make_collector(
+        cfg, make_train_env, train_env, actor,
+        frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
+        init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,  # a resume refills with its policy
+    )  # fmt: skip
+    logger = make_logger(cfg, run_dir, exp_name)
+    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
+    curve = run_dir / "learning_curve.png"
+    progress = Progress(cfg.collector.total_frames, frames, {"results": results, "curve": curve, "checkpoint": run_dir / "checkpoint.pt"})
+    warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
+    updates = 0
+    next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
+    visited = torch.zeros(num_states, dtype=torch.bool)
+    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
+
+    # ---------------------------------------------------------------- training loop
+    for data in collector:
+        frames += data.numel()
+        metrics = train_metrics(data, num_states, accepting, table is not None)
+        visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
+        buffer.extend(data.reshape(-1))
+        if len(buffer) >= warmup:
+            for _ in range(max(int(data.numel() * cfg.loss.utd_ratio), 1)):  # utd_ratio gradient steps per frame
+                out = loss_module(buffer.sample())
+                loss = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+                optim.zero_grad()
+                loss.backward()
+                if cfg.optim.max_grad_norm > 0:
+                    torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
+                optim.step()
+                target_updater.step()
+                updates += 1
+            metrics.update({f"train/{k}": float(v.detach()) for k, v in out.items() if k.startswith("loss_")})
+            metrics.update({"train/alpha": float(out["alpha"].detach()), "train/entropy": float(out["entropy"].detach())})
+        collector.update_policy_weights_()
+
+        metrics.update({"train/updates": updates, "rm/coverage": float(visited.float().mean())})
+        metrics.update({"time/fps": progress.fps(frames), "time/elapsed": progress.elapsed()})
+        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
+            metrics.update(evaluation(cfg, eval_env, actor, accepting))
+            append_result(results, result_row(cfg, frames, metrics))
+            tqdm.tqdm.write(progress.line(frames, metrics))
+            next_eval += cfg.eval.interval
+        if frames >= next_ckpt:
+            save_checkpoint(run_dir, state, frames, saved_buffer)
+            next_ckpt += cfg.checkpoint.every
+        log_metrics(logger, metrics, frames)
+        bar.update(data.numel())
+        bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"))
+    bar.close()
+    collector.shutdown()
+
+    # ---------------------------------------------------------------- final evaluation, checkpoint, curve
+    final = evaluation(cfg, eval_env, actor, accepting)
+    append_result(results, result_row(cfg, frames, final))
+    log_metrics(logger, final, frames)
+    save_checkpoint(run_dir, state, frames, saved_buffer)
+    plot_runs([results], curve, title=exp_name)
+    print(progress.line(frames, final))
+    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.1f} after {frames} frames")
+    print(f"results: {results}; curve: {curve}")
+    return final
+
 
 if __name__ == "__main__":
     main(sys.argv[1:])

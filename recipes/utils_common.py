@@ -129,6 +129,13 @@ def make_logger(cfg: Config, run_dir: Path, exp_name: str) -> Any:
     return logger
 
 
+def log_metrics(logger: Any, metrics: dict[str, float], frames: int) -> None:
+    """Every metric to ``logger`` (``None``: no logger) at step ``frames``."""
+    if logger is not None:
+        for key, value in metrics.items():
+            logger.log_scalar(key, value, step=frames)
+
+
 def make_run_dir(cfg: Config) -> tuple[str, Path]:
     """The experiment name (``logger.exp_name``, or ``<env>-<variant>[-<tag>]-s<seed>``) and its folder, created."""
     tag = f"-{cfg.logger.tag}" if cfg.logger.tag else ""

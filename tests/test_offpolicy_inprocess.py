@@ -1,0 +1,59 @@
+"""The SAC and DQN recipes' set-up and loop run in this process on tiny budgets (subprocess tests: test_recipes_dqn_sac)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+
+
+@pytest.fixture
+def recipes(monkeypatch):
+    monkeypatch.syspath_prepend(str(RECIPES))
+
+
+def scalar(run: Path, name: str) -> list[tuple[int, float]]:
+    text = (run / run.name / "scalars" / f"{name}.csv").read_text().splitlines()
+    return [(int(step), float(value)) for step, value in (line.split(",") for line in text)]
+
+
+def test_sac_ant_main_in_process(recipes, tmp_path):
+    import sac_ant
+
+    args = [
+        "collector.total_frames=300", "collector.frames_per_batch=100", "collector.init_random_frames=100",
+        "eval.interval=200", "eval.episodes=2", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.05",
+        "model.hidden=[16]", "logger.backend=csv", f"logger.dir={tmp_path}", "env.name=SparseHopper",
+    ]  # fmt: skip
+    final = sac_ant.main(args)
+    run = tmp_path / "SparseHopper-sac-nrt-reward-s0"
+    rows = [json.loads(line) for line in (run / "results.jsonl").read_text().splitlines()]
+    assert [r["frames"] for r in rows] == [200, 300]
+    assert rows[-1]["eval_return"] == pytest.approx(final["eval/return"])
+    # updates start once the buffer holds the 100 random frames: 5 gradient steps (0.05 x 100) per batch
+    assert scalar(run, "train/updates") == [(100, 5.0), (200, 10.0), (300, 15.0)]
+    assert torch.load(run / "checkpoint.pt", weights_only=False)["frames"] == 300
+
+
+def test_dqn_nchain_main_in_process(recipes, tmp_path):
+    import dqn_nchain
+
+    args = [
+        "collector.total_frames=256", "collector.frames_per_batch=32", "collector.init_random_frames=64",
+        "exploration.annealing_frames=128", "eval.interval=128", "buffer.batch_size=16", "loss.num_updates=2",
+        "model.hidden=[16]", "logger.backend=csv", f"logger.dir={tmp_path}",
+    ]  # fmt: skip
+    final = dqn_nchain.main(args)
+    run = tmp_path / "NChain-9-dqn-nrt-reward-s0"
+    rows = [json.loads(line) for line in (run / "results.jsonl").read_text().splitlines()]
+    assert [r["frames"] for r in rows] == [128, 256]
+    assert rows[-1]["eval_success_rate"] == final["eval/success_rate"]
+    updates = dict(scalar(run, "train/updates"))
+    assert updates[32] == 0 and updates[64] == 2 and updates[256] == 2 * 7  # warm from the 2nd batch of 32
+    # ε anneals from 1 over the 128 frames after warm-up: 1 - 0.95 x 32 / 128 after the first warm batch
+    eps = dict(scalar(run, "train/epsilon"))
+    assert eps[32] == 1.0 and eps[64] == pytest.approx(1 - 0.95 * 32 / 128, abs=1e-5) and eps[256] == pytest.approx(0.05, abs=1e-5)
