@@ -1,6 +1,7 @@
 # DQN on NChain-9 with reward translated from the NChain-5 source (paper A.4.1, Fig. 9).
 # Override any key on the command line as section.key=value, e.g.
 #   python recipes/dqn_nchain.py variant=dqn seed=1 collector.total_frames=50000 logger.backend=csv
+# The reward translation (nrt) and logger sections are in config_shared.yaml; this file overrides them where it sets them.
 
 variant: dqn-nrt-reward      # dqn (the task's reward only) | dqn-nrt-reward (reward + translated δ, Eq. 3)
 seed: 0                      # torch seed (the chain's dynamics are deterministic)
@@ -13,22 +14,13 @@ env:
   machine_dir: null          # a folder written by `nrt generate` (machine.rm + labeler.json) to use instead
                              # of the shipped machine; null: the shipped one
 
-nrt:
+nrt:                         # the rest of the section: config_shared.yaml
   source: NChain-5           # the shipped source artifact (torchrl_nrt.envs.load_source; made by
                              # recipes/train_source.py --env NChain-5), or a path to a .json artifact
   shaping: progress          # progress (γ_R = the agent's γ on this cyclic machine): fastest with the RM state observed
                              # (model.rm_observation); paper: Eq. 7 as printed (the paper-faithful setting);
                              # auto: progress on machines without cycles, paper on machines with cycles — use auto
                              # (or paper) with model.rm_observation=false: progress then collapses (docs/shaping_study.md §4)
-  gamma: null                # shaping discount γ_R; null: 1 for progress (the agent's γ on cyclic machines), the source's γ for paper
-  fraction: 0.5              # progress: the potentials' span as a share of the task reward
-  failure: 0.1               # progress: a step the env terminates outside the machine's terminal states
-                             # (a robot falling) or a step into a failing terminal state (the trap) pays
-                             # -failure x the task reward (0: off)
-  terminal_potential: null   # keep: an episode's end keeps φ(u') | zero: φ = 0 on termination (Eq. 7);
-                             # null: keep for progress, zero for paper
-  scale: 1.0                 # factor on the translated potentials
-  approximate: false         # allow an approximate machine match when no exact one exists (NChain-5/9: isomorphic)
 
 collector:
   frames_per_batch: 32       # frames per collection (env.num_envs envs x 4 steps)
@@ -73,13 +65,6 @@ eval:
                              # deterministic, so they coincide: each evaluation's success is 0 or 1)
   only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
                              # and writes <run dir>/evaluation.json
-
-logger:
-  backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)
-  project: torchrl_nrt
-  tag: ""                    # appended to the variant in result rows ("ppo-nrt-reward/TAG"): names a study setting
-  exp_name: null             # null: <env>-<variant>-s<seed>
-  dir: outputs               # logs, checkpoints and results.jsonl go under <dir>/<exp_name>/
 
 checkpoint:
   every: 10000               # frames between checkpoints (0: only at the end)

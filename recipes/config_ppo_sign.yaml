@@ -1,6 +1,7 @@
 # PPO on MiniworldSign (3D, first-person pixels) with reward translated from the TextSign source (paper 5.1, Fig. 5/10/11).
 # Override any key on the command line as section.key=value, e.g.
 #   xvfb-run -a python recipes/ppo_sign.py variant=naive-shaping env.name=MiniworldSignWithTrap seed=1
+# The reward translation (nrt) and logger sections are in config_shared.yaml; this file overrides them where it sets them.
 
 variant: ppo-nrt-reward      # ppo | ppo-rm | ppo-nrt-reward | ppo-nrt-rm-reward | naive-shaping (+10 per object, Fig. 11)
 seed: 0                      # torch and env seed
@@ -13,21 +14,6 @@ env:
   obs_width: 80              # RGB observation size (Miniworld's default 80 x 60)
   obs_height: 60
   machine_dir: null          # a folder written by `nrt generate` to use instead of the shipped machine
-
-nrt:
-  source: null               # a shipped source artifact (torchrl_nrt.envs.load_source) or a path to one; null: the
-                             # env's paired source, TextSign for MiniworldSign, SignWithTrap for MiniworldSignWithTrap
-  shaping: auto              # auto: progress on machines without cycles, paper on machines with cycles (docs/shaping_study.md)
-                             # progress: offset, span = fraction x task reward, γ_R = 1, progress kept | paper: Eq. 7 as printed
-  gamma: null                # shaping discount γ_R; null: 1 for progress (the agent's γ on cyclic machines), the source's γ for paper
-  fraction: 0.5              # progress: the potentials' span as a share of the task reward
-  failure: 0.1               # progress: a step the env terminates outside the machine's terminal states
-                             # (a robot falling) or a step into a failing terminal state (the trap) pays
-                             # -failure x the task reward (0: off)
-  terminal_potential: null   # keep: an episode's end keeps φ(u') | zero: φ = 0 on termination (Eq. 7);
-                             # null: keep for progress, zero for paper
-  scale: 1.0                 # factor on the translated potentials
-  approximate: false         # allow an approximate machine match when no exact one exists
 
 collector:
   frames_per_batch: 2048     # frames per PPO iteration
@@ -67,13 +53,6 @@ eval:
                              # action (measured at 150k frames: 500 x move forward, docs/results/README.md)
   only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
                              # and writes <run dir>/evaluation.json
-
-logger:
-  backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)
-  project: torchrl_nrt
-  tag: ""                    # appended to the variant in result rows ("ppo-nrt-reward/TAG"): names a study setting
-  exp_name: null             # null: <env>-<variant>-s<seed>
-  dir: outputs               # logs, checkpoints and results.jsonl go under <dir>/<exp_name>/
 
 checkpoint:
   every: 40960               # frames between checkpoints (0: only at the end)

@@ -1,6 +1,7 @@
 # SAC on a sparse MuJoCo target with reward translated from the NChain-F source (paper 5.2, Fig. 14).
 # Override any key on the command line as section.key=value, e.g.
 #   python recipes/sac_ant.py variant=sac env.name=SparseHalfCheetah collector.total_frames=200000 seed=1
+# The reward translation (nrt) and logger sections are in config_shared.yaml; this file overrides them where it sets them.
 
 variant: sac-nrt-reward      # sac (sparse reward only) | sac-nrt-reward (reward + translated δ, Eq. 3)
 seed: 0                      # torch and env seed
@@ -15,21 +16,6 @@ env:
   goal: null                 # null: the env's default goal x
   machine_dir: null          # a folder written by `nrt generate` (machine.rm + labeler.json) to use instead
                              # of the shipped machine; null: the shipped one
-
-nrt:
-  source: null               # a shipped source artifact (torchrl_nrt.envs.load_source) or a path to one; null: the
-                             # env's paired source (torchrl_nrt.envs.paired_source), NChain-F for every MuJoCo target
-  shaping: auto              # auto: progress on machines without cycles, paper on machines with cycles (docs/shaping_study.md)
-                             # progress: offset, span = fraction x task reward, γ_R = 1, progress kept | paper: Eq. 7 as printed
-  gamma: null                # shaping discount γ_R; null: 1 for progress (the agent's γ on cyclic machines), the source's γ for paper
-  fraction: 0.5              # progress: the potentials' span as a share of the task reward
-  failure: 0.1               # progress: a step the env terminates outside the machine's terminal states
-                             # (a robot falling) or a step into a failing terminal state (the trap) pays
-                             # -failure x the task reward (0: off)
-  terminal_potential: null   # keep: an episode's end keeps φ(u') | zero: φ = 0 on termination (Eq. 7);
-                             # null: keep for progress, zero for paper
-  scale: 1.0                 # factor on the translated potentials
-  approximate: false         # allow an approximate machine match when no exact one exists
 
 collector:
   frames_per_batch: 1000     # frames per collection
@@ -66,13 +52,6 @@ eval:
   sampled_episodes: 0        # >0: also that many episodes with actions sampled from the policy (eval/sampled_*)
   only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
                              # and writes <run dir>/evaluation.json
-
-logger:
-  backend: wandb             # wandb (offline: no account, no network) | csv | tensorboard | "" (none)
-  project: torchrl_nrt
-  tag: ""                    # appended to the variant in result rows ("ppo-nrt-reward/TAG"): names a study setting
-  exp_name: null             # null: <env>-<variant>-s<seed>
-  dir: outputs               # logs, checkpoints and results.jsonl go under <dir>/<exp_name>/
 
 checkpoint:
   every: 100000              # frames between checkpoints (0: only at the end)

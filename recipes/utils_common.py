@@ -13,51 +13,86 @@ from typing import Any
 
 import torch
 import yaml
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDict
 from torchrl.collectors import Collector, MultiSyncCollector, RayWeightUpdater
 from torchrl.data import ReplayBuffer
 from torchrl.record.loggers import get_logger
 
 
-class Config(dict):
-    """A nested dict read from YAML, with attribute access (``cfg.env.name``)."""
+Config = DictConfig  # a recipe's configuration: attribute access (``cfg.env.name``), struct mode (no new keys)
 
-    def __getattr__(self, name: str) -> Any:
-        try:
-            value = self[name]
-        except KeyError:
-            raise AttributeError(f"config has no key {name!r}; keys: {sorted(self)!r}") from None
-        return Config(value) if isinstance(value, dict) else value
+SHARED = Path(__file__).resolve().parent / "config_shared.yaml"
 
 
 def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -> Config:
-    """The YAML config at ``path`` with ``section.key=value`` overrides (values read as YAML scalars).
+    """``config_shared.yaml``, the recipe's YAML at ``path`` on top, then ``section.key=value`` overrides.
+
+    Merged with OmegaConf; values on the command line are read as YAML scalars (``null``, ``1e-3``,
+    ``[64,64]``). The result is in struct mode: reading or setting a key that does not exist raises.
 
     Raises:
-        SystemExit: naming the override, for an unknown key, a malformed override, a variant not in ``variants``,
-            fewer than 1 evaluation episode, or ``eval.only`` without a checkpoint.
+        SystemExit: naming the override, for an unknown key, a malformed override, a value of another
+            type than the key's (a whole number where a number is expected is fine; ``null`` is allowed
+            everywhere), a variant not in ``variants``, fewer than 1 evaluation episode, or
+            ``eval.only`` without a checkpoint.
     """
-    cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
+    cfg = OmegaConf.merge(OmegaConf.load(SHARED), OmegaConf.load(path))
+    OmegaConf.set_struct(cfg, True)
     for item in overrides:
         if "=" not in item:
             raise SystemExit(f"override {item!r} is not key=value")
         dotted, raw = item.split("=", 1)
-        node = cfg
         *parents, leaf = dotted.split(".")
-        for part in parents:
-            if not isinstance(node.get(part), dict):
-                raise SystemExit(f"override {item!r}: unknown section {part!r}")
+        node = cfg
+        for depth, part in enumerate(parents):
+            if not isinstance(node.get(part), DictConfig):
+                where = ".".join(parents[:depth]) or "the top level"
+                raise SystemExit(f"override {item!r}: unknown section {part!r} (sections of {where}: {_sections(node)!r})")
             node = node[part]
         if leaf not in node:
             raise SystemExit(f"override {item!r}: unknown key {leaf!r} (known: {sorted(node)!r})")
-        node[leaf] = yaml.safe_load(raw)
-    if cfg["variant"] not in variants:
-        raise SystemExit(f"variant must be one of {tuple(variants)!r}, got {cfg['variant']!r}")
-    if not isinstance(cfg["eval"]["episodes"], int) or cfg["eval"]["episodes"] < 1:
-        raise SystemExit(f"eval.episodes must be a whole number of at least 1, got {cfg['eval']['episodes']!r}")
-    if cfg["eval"].get("only") and not cfg["checkpoint"]["resume"]:
+        value, old = yaml.safe_load(raw), node[leaf]
+        if not _same_kind(old, value):
+            raise SystemExit(f"override {item!r}: {dotted} takes {_kind(old)}, got {_kind(value)} {value!r}")
+        node[leaf] = value
+    if cfg.variant not in variants:
+        raise SystemExit(f"variant must be one of {tuple(variants)!r}, got {cfg.variant!r}")
+    if not isinstance(cfg.eval.episodes, int) or cfg.eval.episodes < 1:
+        raise SystemExit(f"eval.episodes must be a whole number of at least 1, got {cfg.eval.episodes!r}")
+    if cfg.eval.get("only") and not cfg.checkpoint.resume:
         raise SystemExit("eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH")
-    return Config(cfg)
+    return cfg
+
+
+def _sections(node: DictConfig) -> list[str]:
+    return sorted(k for k, v in node.items() if isinstance(v, DictConfig))
+
+
+def _kind(value: Any) -> str:
+    """The kind of a config value, as an override's error names it."""
+    if isinstance(value, bool):
+        return "true/false"
+    if isinstance(value, int):
+        return "a whole number"
+    if isinstance(value, float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, (list, ListConfig)):
+        return "a list"
+    if isinstance(value, (dict, DictConfig)):
+        return "a section"
+    return "null" if value is None else type(value).__name__
+
+
+def _same_kind(old: Any, new: Any) -> bool:
+    """Whether ``new`` may replace ``old``: same kind, a whole number for a number, or null on either side."""
+    if old is None or new is None:
+        return True
+    if isinstance(old, float) and not isinstance(old, bool) and isinstance(new, int) and not isinstance(new, bool):
+        return True
+    return _kind(old) == _kind(new)
 
 
 def setup_torch(cfg: Config) -> None:
@@ -125,7 +160,7 @@ def make_logger(cfg: Config, run_dir: Path, exp_name: str) -> Any:
     if cfg.logger.backend == "wandb":  # offline: no account, no network
         kwargs["wandb_kwargs"] = {"mode": "offline", "project": cfg.logger.project}
     logger = get_logger(cfg.logger.backend, logger_name=str(run_dir), experiment_name=exp_name, **kwargs)
-    logger.log_hparams(dict(cfg))
+    logger.log_hparams(OmegaConf.to_container(cfg, resolve=True))
     return logger
 
 
@@ -235,9 +270,8 @@ def make_ray_collector(cfg: Config, make_env: Any, policy: Any, **kwargs: Any) -
         init["address"] = cfg.collector.ray_address
     else:
         init.update(num_cpus=workers, include_dashboard=False)
-    # Weights go through Ray's object store (TorchRL's RayWeightUpdater). RayCollector's default
-    # scheme opens a torch.distributed (Gloo) group instead, whose rendezvous timed out here on a
-    # loaded 2-core machine (the workers' second rank never joined within its 60 s).
+    # Weights go through Ray's object store (TorchRL's RayWeightUpdater), not RayCollector's default
+    # torch.distributed group (why: docs/benchmarks.md, "Collection on Ray").
     updater = _LateRayWeightUpdater(TensorDict.from_module(policy), remote_collectors=[])
     collector = RayCollector(
         [make_env] * workers,

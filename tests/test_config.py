@@ -1,0 +1,65 @@
+"""The recipes' configuration: config_shared.yaml under each recipe's YAML, command-line overrides, clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+
+
+@pytest.fixture
+def load(monkeypatch):
+    monkeypatch.syspath_prepend(str(RECIPES))
+    from utils_common import load_config
+
+    def load(name: str, *overrides: str, variants=None):
+        import yaml
+
+        own = yaml.safe_load((RECIPES / f"config_{name}.yaml").read_text())
+        return load_config(RECIPES / f"config_{name}.yaml", list(overrides), variants or [own["variant"], "other"])
+
+    return load
+
+
+def test_every_recipe_gets_the_shared_sections(load):
+    import yaml
+
+    shared = yaml.safe_load((RECIPES / "config_shared.yaml").read_text())
+    for name in ("ppo_ant", "ppo_sign", "sac_ant"):
+        cfg = load(name)
+        assert dict(cfg.nrt) == shared["nrt"] and dict(cfg.logger) == shared["logger"], name
+    chain = load("dqn_nchain")  # sets two nrt keys of its own, takes the rest
+    assert (chain.nrt.source, chain.nrt.shaping) == ("NChain-5", "progress")
+    assert chain.nrt.failure == shared["nrt"]["failure"] and chain.logger.dir == shared["logger"]["dir"]
+
+
+def test_overrides_are_read_as_yaml_and_kept(load):
+    cfg = load("ppo_ant", "nrt.failure=0.2", "model.hidden=[256,256]", "env.goal=null", "optim.lr=1", "logger.tag=x")
+    assert cfg.nrt.failure == 0.2 and list(cfg.model.hidden) == [256, 256] and cfg.env.goal is None
+    assert cfg.optim.lr == 1 and cfg.logger.tag == "x"
+    cfg.env.name = "SparseHopper"  # attribute assignment sticks (struct mode allows existing keys)
+    assert cfg.env.name == "SparseHopper"
+    with pytest.raises(AttributeError, match="nme"):
+        cfg.env.nme  # noqa: B018
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("env.nme=SparseAnt", r"override 'env.nme=SparseAnt': unknown key 'nme' \(known: \[.*'name'"),
+        ("nev.name=SparseAnt", r"override 'nev.name=SparseAnt': unknown section 'nev' \(sections of the top level: \[.*'env'"),
+        ("seed=abc", r"override 'seed=abc': seed takes a whole number, got a string 'abc'"),
+        ("optim.lr=fast", r"override 'optim.lr=fast': optim.lr takes a number, got a string 'fast'"),
+        ("model.hidden=64", r"override 'model.hidden=64': model.hidden takes a list, got a whole number 64"),
+        ("compile=1", r"override 'compile=1': compile takes true/false, got a whole number 1"),
+        ("env.name", r"override 'env.name' is not key=value"),
+        ("variant=nope", r"variant must be one of \('ppo-nrt-reward', 'other'\), got 'nope'"),
+        ("eval.episodes=0", r"eval.episodes must be a whole number of at least 1, got 0"),
+        ("eval.only=true", r"eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH"),
+    ],
+)
+def test_bad_overrides_fail_naming_them(load, override, message):
+    with pytest.raises(SystemExit, match=message):
+        load("ppo_ant", override)
