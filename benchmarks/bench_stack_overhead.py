@@ -94,7 +94,7 @@ def conditions() -> dict[str, dict[str, object]]:
 def fused_stack(rm: RewardMachine, *, all_entries: bool) -> RewardMachineStack:
     """The same four stages as :func:`rm_stack`, fused."""
     table = RewardTable.from_machine(rm)
-    return RewardMachineStack(rm, conditions(), table, write_labels=all_entries, write_transition=all_entries)
+    return RewardMachineStack(rm, conditions(), table, one_hot=True, write_labels=all_entries, write_transition=all_entries)
 
 
 def rm_stack(rm: RewardMachine) -> Compose:

@@ -34,8 +34,7 @@ from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.translation import match
 from torchrl_nrt.translation.artifact import SourceArtifact
-from torchrl_nrt.translation.matching import state_kinds
-from torchrl_nrt.translation.translate import translate
+from torchrl_nrt.translation import translate
 
 VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
 
@@ -266,7 +265,7 @@ def ppo_epochs(
 def accepting_indices(cfg: Config) -> list[int]:
     """State indices of the target machine's accepting states."""
     rm = target_machine(cfg)[0]
-    return [rm.state_index(s) for s, kind in state_kinds(rm).items() if kind == "accepting"]
+    return [rm.state_index(s) for s in rm.accepting_states]
 
 
 def evaluate(

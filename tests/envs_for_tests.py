@@ -96,9 +96,9 @@ def scripted_base_column(labels: torch.Tensor, terminated: torch.Tensor, column:
 
 
 def fused_stack(rm: RewardMachine, conditions: dict, table: RewardTable | None = None, **kwargs) -> RewardMachineStack:
-    """The four stages of :func:`rm_stack` as one :class:`RewardMachineStack` (same default table)."""
+    """The four stages of :func:`rm_stack` as one :class:`RewardMachineStack` (same default table, one-hot on)."""
     table = table if table is not None else RewardTable.potential_shaping(rm, torch.linspace(1, 2, len(rm.states)), 0.9)
-    return RewardMachineStack(rm, conditions, table, **kwargs)
+    return RewardMachineStack(rm, conditions, table, **{"one_hot": True, **kwargs})
 
 
 def counting_env_with_fused_stack(max_steps: int = 6) -> TransformedEnv:

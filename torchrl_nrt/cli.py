@@ -232,9 +232,7 @@ def _match(args: argparse.Namespace) -> int:
 def _translate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from torchrl_nrt.translation import match
-    from torchrl_nrt.translation.artifact import SourceArtifact
-    from torchrl_nrt.translation.translate import translate
+    from torchrl_nrt.translation import SourceArtifact, match, translate
 
     artifact = SourceArtifact.load(args.source)
     target = _read(args.target)

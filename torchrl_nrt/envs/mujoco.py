@@ -8,17 +8,10 @@ penalty every step, and reads ``x_position`` (and ``reward_ctrl``) into the tens
 labels are the A.3 machine's checkpoints: proposition ``c, e, f, g`` when ``x_position`` exceeds
 the 1st..4th checkpoint, ``a`` when it exceeds the goal.
 
-Per-robot defaults. A uniformly random policy's best x over 10 episodes of 1000 steps was measured
-at 0.83 m on average (4.48 m at most) for HalfCheetah, 1.51 m at most for Ant and 0.17 m for Hopper
-(the project's measured facts). HalfCheetah keeps the paper's goal (10) with checkpoints 1, 3, 5, 7:
-with the paper's A.3 positions (2, 4, 6, 8; ``checkpoints=(2, 4, 6, 8)``) one PPO seed in three
-never crossed the first checkpoint and learned to stand still, with 1, 3, 5, 7 all three reached
-≥ 0.8 deterministic success within 260k frames (``docs/shaping_study.md``). The paper's 2 m spacing
-gives Ant and Hopper no label at all while exploring; Ant's default halves it (1, 2, 3, 4; goal 5).
-Hopper's first checkpoint sits inside random reach (0.15, 0.5, 1, 1.75; goal 2.5): with 0.5, 1,
-1.5, 2 PPO-NRT never passed x = 0.5 in 300k frames, with 0.15 first it reached 1.0 deterministic
-success at 154k frames (seed 0). The DMC cheetah keeps A.3's positions (not measured). Every
-position is an option.
+Per-robot defaults (:data:`DEFAULTS`): HalfCheetah keeps the paper's goal (10) with checkpoints 1, 3,
+5, 7 (the paper's A.3 positions are 2, 4, 6, 8: ``checkpoints=(2, 4, 6, 8)``); Ant has 1, 2, 3, 4 and
+the goal at 5; Hopper 0.15, 0.5, 1, 1.75 and the goal at 2.5; the DMC cheetah keeps A.3's positions.
+Every position is an option. ``docs/envs.md`` gives the measurements behind these choices.
 
 ``num_envs`` > 1 runs that many copies of the task in the calling process (gymnasium's
 ``SyncVectorEnv`` with its auto-reset off, so TorchRL resets each finished copy on its own;

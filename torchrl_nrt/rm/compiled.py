@@ -180,7 +180,7 @@ class CompiledRewardMachine(nn.Module):
     def fused_step(self) -> Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
         """:meth:`step` through ``torch.compile``: one fused kernel per batch shape, compiled on first use.
 
-        Worth it for large batches (on the project's CPU machine about twice the eager throughput at
-        4096 envs, see ``benchmarks/bench_next_state.py``); slower than eager below ~1000 envs.
+        Compiling costs time once per batch shape and pays only for large batches; where it does is
+        measured by ``benchmarks/bench_next_state.py`` (figures in ``docs/benchmarks.md``).
         """
         return torch.compile(self.step, dynamic=False)

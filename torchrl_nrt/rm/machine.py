@@ -58,6 +58,7 @@ from torchrl_nrt.errors import (
 )
 from torchrl_nrt.rm.compiled import DEFAULT_MAX_TABLE_BITS, CompiledRewardMachine
 from torchrl_nrt.rm.formula import And, Clause, Formula, Not, Or
+from torchrl_nrt.rm.reward_functions import ConstantReward
 from torchrl_nrt.rm.text_format import Edge, dump_text, parse_text
 
 if TYPE_CHECKING:
@@ -300,6 +301,30 @@ class RewardMachine:
     def terminal_states(self) -> tuple[int, ...]:
         """The terminal states, sorted."""
         return self._terminals
+
+    @property
+    def accepting_states(self) -> tuple[int, ...]:
+        """The terminal states the task wants reached: entered by an edge paying a positive constant reward, sorted.
+
+        The other terminal states fail (a trap paying a negative reward, or nothing). Recipes score an
+        episode a success when it ends in one of these; matching keeps them apart from the failing ones.
+
+        Examples:
+            >>> rm = RewardMachine.from_text(
+            ...     "0\\n[1, 2]\\n(0, 1, 'a', ConstantRewardFunction(1))\\n(0, 2, 'b', ConstantRewardFunction(-10))"
+            ... )
+            >>> rm.accepting_states, rm.terminal_states
+            ((1,), (1, 2))
+        """
+        return tuple(
+            sorted(
+                {
+                    e.target
+                    for e in self.edges
+                    if e.target in self._terminals and isinstance(e.reward, ConstantReward) and e.reward.value > 0
+                }
+            )
+        )
 
     @property
     def propositions(self) -> tuple[str, ...]:

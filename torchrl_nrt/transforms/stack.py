@@ -25,7 +25,8 @@ Examples:
     >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'two', ConstantRewardFunction(0))\\n(1, 2, 'four', ConstantRewardFunction(1))")
     >>> conditions = {"two": {"key": "observation", "op": ">=", "value": 2, "index": 0},
     ...               "four": {"key": "observation", "op": ">=", "value": 4, "index": 0}}
-    >>> env = TransformedEnv(CountingEnv(max_steps=10), RewardMachineStack(rm, conditions, RewardTable.from_machine(rm)))
+    >>> stack = RewardMachineStack(rm, conditions, RewardTable.from_machine(rm), one_hot=True)
+    >>> env = TransformedEnv(CountingEnv(max_steps=10), stack)
     >>> data = env.rollout(10, lambda td: td.set("action", env.action_spec.one()))
     >>> data["next", "rm_state"].tolist(), data["next", "shaped_reward"].squeeze(-1).tolist()
     ([0, 1, 1, 2], [0.0, 0.0, 0.0, 1.0])
@@ -69,7 +70,8 @@ class RewardMachineStack(Compose):
 
     Keyword Args:
         fn, in_keys: a label function instead of ``conditions`` (see :class:`LabelingTransform`).
-        one_hot: add the one-hot RM state observation.
+        one_hot: also write the one-hot RM state observation (``rm_state_onehot``); off by default, as in
+            :func:`~torchrl_nrt.envs.make_stacked_env`.
         write_labels: also write the labels entry (``labels_key``).
         write_transition: also write the transition id (``transition_key``; needed to relabel
             stored data with :meth:`RewardMachineReward.forward`).
@@ -85,7 +87,7 @@ class RewardMachineStack(Compose):
         *,
         fn: LabelFunction | None = None,
         in_keys: list[NestedKey] | None = None,
-        one_hot: bool = True,
+        one_hot: bool = False,
         write_labels: bool = False,
         write_transition: bool = False,
         labels_key: NestedKey = RM_LABELS_KEY,

@@ -49,7 +49,6 @@ from networkx.algorithms.isomorphism import DiGraphMatcher
 
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
-from torchrl_nrt.rm.reward_functions import ConstantReward
 
 __all__ = [
     "MatchError",
@@ -118,14 +117,7 @@ class RMMatch:
 
 def state_kinds(rm: RewardMachine, accepting: Iterable[int] | None = None) -> dict[int, str]:
     """``"initial"``, ``"accepting"``, ``"failing"`` or ``"inner"`` for each state (see the module docstring)."""
-    if accepting is not None:
-        good = set(accepting)
-    else:
-        good = {
-            e.target
-            for e in rm.edges
-            if e.target in rm.terminal_states and isinstance(e.reward, ConstantReward) and e.reward.value > 0
-        }
+    good = set(rm.accepting_states if accepting is None else accepting)
     kinds = {}
     for s in rm.states:
         if s == rm.initial_state:

@@ -21,21 +21,18 @@ milestones (docs/shaping_study.md gives the measurements behind each choice):
   terminals 0, which would take all progress back at the goal); failing terminals the smallest;
 * unmapped inner states (a homomorphic match of a longer target chain skips some) take potentials
   interpolated by position on the target's paths between their nearest mapped neighbours, so
-  every checkpoint of a denser target machine pays its share (an unmapped state kept the start's
-  potential before, and crossing it paid nothing);
+  every checkpoint of a denser target machine pays its share;
 * scale: the potentials span ``fraction ·`` the target machine's largest constant edge reward
   (the task reward, e.g. 1000 at the goal), times ``scale``;
 * ``terminal_potential="keep"``: an episode ends (goal, failure, truncation) without taking the
   progress back (``terminal_potential="zero"``, Eq. 7's, takes it back on termination);
 * failure penalty: a step the env terminates outside the machine's terminal states (Hopper or
   Ant falling over) pays ``−failure ·`` the task reward (``failure=0.1``: −100 against 1000 at
-  the goal; :meth:`RewardTable.with_failure_penalty`). The sparse robot tasks drop the env's alive
-  reward, and with "keep" a fall costs nothing, so a policy paying a control cost learnt to fall
-  within ~12 steps and never left the first state (Hopper, seed 2). A step into a *failing*
-  terminal state (the trap of MiniworldSignWithTrap: a terminal the task pays nothing for) pays it
-  too, as a constant reward on those edges: failing terminals take the smallest potential,
-  ``φ(u0)``, so without it the trap cost nothing from the start. Tasks that never end outside
-  their accepting states (HalfCheetah, NChain, Sign) are unaffected;
+  the goal; :meth:`RewardTable.with_failure_penalty`): the sparse robot tasks drop the env's alive
+  reward, and with "keep" a fall would cost nothing. A step into a *failing* terminal state (the
+  trap of MiniworldSignWithTrap: a terminal the task pays nothing for) pays it too, as a constant
+  reward on those edges (failing terminals take the smallest potential, ``φ(u0)``). Tasks that
+  never end outside their accepting states (HalfCheetah, NChain, Sign) are unaffected;
 * γ_R = 1 when the target machine has no cycle between distinct states (the sparse MuJoCo
   chains): passing a checkpoint pays ``φ(u') − φ(u)`` once. A machine with cycles (NChain, where
   the agent can step back) would let an agent with discount γ < 1 earn by going back and forth
@@ -44,8 +41,7 @@ milestones (docs/shaping_study.md gives the measurements behind each choice):
 
 ``shaping="auto"`` (the default) is ``"progress"`` on a target machine without cycles between
 distinct states and ``"paper"`` (γ_R = the source's γ unless ``gamma`` is given) on one with
-cycles: on NChain-9 (cyclic) progress shaping let DQN succeed sooner but then collapse for good,
-while the paper's reading learned more slowly and held (docs/shaping_study.md, section 4).
+cycles (the measurements behind it: docs/shaping_study.md, section 4).
 
 Examples:
     >>> from torchrl_nrt.envs import load_rm
