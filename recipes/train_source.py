@@ -20,24 +20,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-from torchrl_nrt.envs import make_env
+from torchrl_nrt.envs import env_spec, list_envs, make_env
 from torchrl_nrt.translation.artifact import SourceArtifact
 from torchrl_nrt.translation.potentials import potentials_from_rollout
 from torchrl_nrt.translation.tabular import TabularQ
 
-# the integer entries that identify an env state (with the RM state) for the table
-STATE_KEYS = {
-    "NChain-5": ["position", "rm_state"],
-    "NChain-9": ["position", "rm_state"],
-    "NChain-F": ["position", "rm_state"],
-    "TextSign": ["position", "progress", "rm_state"],
-    "SignWithTrap": ["position", "progress", "rm_state"],
-}
-
-
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--env", default="NChain-F", choices=sorted(STATE_KEYS))
+    parser.add_argument("--env", default="NChain-F", choices=[n for n in list_envs() if env_spec(n).state_keys])
     parser.add_argument("--frames", type=int, default=256_000, help="env steps of training, summed over the batch")
     parser.add_argument("--num-envs", type=int, default=256)
     parser.add_argument("--max-steps", type=int, default=100, help="episode limit of the source task")
@@ -60,7 +50,7 @@ def commit() -> str:
 def main() -> None:
     args = parse_args()
     env = make_env(args.env, batch_size=[args.num_envs], max_steps=args.max_steps)
-    agent = TabularQ(env, STATE_KEYS[args.env], gamma=args.gamma, lr=args.lr, epsilon=args.epsilon)
+    agent = TabularQ(env, env_spec(args.env).state_keys, gamma=args.gamma, lr=args.lr, epsilon=args.epsilon)
     stats = agent.train(args.frames, seed=args.seed)
     greedy = agent.greedy_return(args.max_steps)
     data = agent.rollout(args.rollout_steps, epsilon=args.epsilon, seed=args.seed)

@@ -53,3 +53,29 @@ def test_make_stacked_env_takes_a_machine_and_its_conditions_together():
     built = build("NChain-9")
     env = make_stacked_env("NChain-9", rm=built.rm, conditions=built.conditions)
     assert "rm_state_onehot" not in env.observation_spec.keys()
+
+
+def test_every_env_has_one_spec_with_its_machine_source_and_keys():
+    from torchrl_nrt.envs import env_spec, list_envs, load_source, paired_source, source_names
+
+    for name in list_envs():
+        spec = env_spec(name)
+        assert spec.name == name and load_rm(name) == spec.load_rm()
+        if spec.paired_source is not None:  # a target: its source is shipped and is itself a registered env
+            assert paired_source(name) == spec.paired_source in source_names()
+            assert load_source(spec.paired_source).rm == load_rm(spec.paired_source)
+    assert env_spec("NChain-9").exclusive == (("a", "b", "c", "d", "g"),)
+    assert env_spec("SparseAnt").defaults == {"checkpoints": (1.0, 2.0, 3.0, 4.0), "goal": 5.0}
+    assert env_spec("SparseAnt").simulator == "Ant-v5"
+    assert {n for n in list_envs() if env_spec(n).state_keys} == {*source_names(), "NChain-9"}  # the tabular tasks
+    with pytest.raises(NRTError, match=r"unknown env 'Nope'; known: \['MiniworldSign'"):
+        env_spec("Nope")
+    with pytest.raises(NRTError, match="no source task is paired with 'NChain-5'; paired targets:"):
+        paired_source("NChain-5")
+
+
+def test_registering_a_name_twice_is_an_error():
+    from torchrl_nrt.envs import EnvSpec, env_spec, register
+
+    with pytest.raises(NRTError, match="env name 'NChain-5' is registered twice"):
+        register(EnvSpec("NChain-5", env_spec("NChain-5").builder, "nchain.rm"))

@@ -302,9 +302,9 @@ def nrt(*args):
 def machine_file(name):
     from importlib import resources
 
-    from torchrl_nrt.envs import _MACHINES
+    from torchrl_nrt.envs import env_spec
 
-    return str(resources.files("torchrl_nrt.envs") / "machines" / _MACHINES[name])
+    return str(resources.files("torchrl_nrt.envs") / "machines" / env_spec(name).machine)
 
 
 def test_cli_match_json_and_failure():

@@ -66,13 +66,14 @@ from typing import Any
 
 import numpy as np
 
-from torchrl_nrt.envs.registry import Built, register
+from torchrl_nrt.envs.registry import Built, EnvSpec, load_rm
 from torchrl_nrt.errors import NRTError
 
 __all__ = [
     "ACTIONS",
     "DEFAULT_TRAP_REGION",
     "SIGN_ENV_ID",
+    "SPECS",
     "TARGETS",
     "SignTask",
     "make_miniworld_sign",
@@ -377,8 +378,6 @@ def _build(
     from torchrl.data import Unbounded
     from torchrl.envs.libs.gym import GymWrapper, default_info_dict_reader
 
-    from torchrl_nrt.envs import load_rm
-
     _require_display()
     _import_miniworld()
     import gymnasium as gym
@@ -396,7 +395,6 @@ def _build(
     )
 
 
-@register("MiniworldSign")
 def make_miniworld_sign(
     *,
     max_steps: int = 500,
@@ -436,7 +434,6 @@ def make_miniworld_sign(
     )
 
 
-@register("MiniworldSignWithTrap")
 def make_miniworld_sign_with_trap(
     *,
     max_steps: int = 500,
@@ -480,3 +477,13 @@ def make_miniworld_sign_with_trap(
         seed=seed,
         device=device,
     )
+
+
+#: the Miniworld Sign tasks' records (registered by :mod:`torchrl_nrt.envs`)
+SPECS = (
+    EnvSpec("MiniworldSign", make_miniworld_sign, "sign.rm", paired_source="TextSign", simulator=SIGN_ENV_ID),
+    EnvSpec(
+        "MiniworldSignWithTrap", make_miniworld_sign_with_trap, "sign_with_trap.rm", paired_source="SignWithTrap",
+        simulator=SIGN_ENV_ID,
+    ),
+)  # fmt: skip

@@ -44,11 +44,11 @@ from torchrl.envs import CatTensors, EnvBase, GymEnv, GymWrapper, ParallelEnv, S
 from torchrl.envs.libs.dm_control import DMControlEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 
-from torchrl_nrt.envs.registry import Built, register
+from torchrl_nrt.envs.registry import Built, EnvSpec, load_rm
 from torchrl_nrt.envs.sparse_goal import SparseGoalReward
 from torchrl_nrt.errors import NRTError
 
-__all__ = ["CHECKPOINT_PROPOSITIONS", "DEFAULTS", "checkpoint_conditions"]
+__all__ = ["CHECKPOINT_PROPOSITIONS", "DEFAULTS", "SPECS", "checkpoint_conditions"]
 
 #: the A.3 machine's propositions for the 1st..4th checkpoint and the goal
 CHECKPOINT_PROPOSITIONS = ("c", "e", "f", "g", "a")
@@ -144,8 +144,6 @@ def _build(
     seed: int | None = None,
     device: Any = None,
 ) -> Built:
-    from torchrl_nrt.envs import load_rm
-
     _, default_points, default_goal = DEFAULTS[name]
     goal = default_goal if goal is None else float(goal)
     conditions = checkpoint_conditions(default_points if checkpoints is None else checkpoints, goal)
@@ -163,5 +161,15 @@ def _build(
     return Built(env=env, rm=load_rm(name), conditions=conditions)
 
 
-for _name in DEFAULTS:
-    register(_name)(functools.partial(_build, _name))
+#: the sparse MuJoCo tasks' records (registered by :mod:`torchrl_nrt.envs`), made from :data:`DEFAULTS`
+SPECS = tuple(
+    EnvSpec(
+        name,
+        functools.partial(_build, name),
+        "sparse_mujoco.rm",
+        paired_source="NChain-F",
+        simulator=simulator,
+        defaults={"checkpoints": checkpoints, "goal": goal},
+    )
+    for name, (simulator, checkpoints, goal) in DEFAULTS.items()
+)

@@ -40,10 +40,10 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchrl_nrt.envs._specs import done_spec
-from torchrl_nrt.envs.registry import Built, register
+from torchrl_nrt.envs.registry import Built, EnvSpec, load_rm
 from torchrl_nrt.errors import NRTError
 
-__all__ = ["NChainEnv", "NChainFEnv"]
+__all__ = ["SPECS", "NChainEnv", "NChainFEnv"]
 
 FORWARD, BACKWARD, GRAB = 0, 1, 2
 
@@ -229,8 +229,6 @@ def _make_nchain(
     n: int, *, max_steps: int = 50, batch_size: Sequence[int] = (), device: Any = None, seed: int | None = None
 ) -> Built:
     """NChain with ``n`` cells (A.4.1: 5 is the source, 9 the target)."""
-    from torchrl_nrt.envs import load_rm
-
     env = NChainEnv(n, max_steps=max_steps, batch_size=batch_size, device=device, seed=seed)
     conditions: dict[str, Any] = {name: _at(cell) for name, cell in env.checkpoints.items()}
     # 'grab' is "took the flag": a grab on the flag cell (on NChain-9 the machine can be in state 2 one
@@ -239,11 +237,6 @@ def _make_nchain(
     return Built(env=env, rm=load_rm(f"NChain-{n}"), conditions=conditions)
 
 
-register("NChain-5")(functools.partial(_make_nchain, 5))
-register("NChain-9")(functools.partial(_make_nchain, 9))
-
-
-@register("NChain-F")
 def make_nchain_f(
     *,
     spacing: int = 2,
@@ -254,10 +247,21 @@ def make_nchain_f(
     seed: int | None = None,
 ) -> Built:
     """NChain-F (A.4.3 source of the MuJoCo experiment)."""
-    from torchrl_nrt.envs import load_rm
-
     env = NChainFEnv(
         spacing=spacing, max_steps=max_steps, goal_reward=goal_reward, batch_size=batch_size, device=device, seed=seed
     )
     conditions = {name: {"key": "position", "op": ">=", "value": cell} for name, cell in env.checkpoints.items()}
     return Built(env=env, rm=load_rm("NChain-F"), conditions=conditions)
+
+
+_CHAIN = ("a", "b", "c", "d", "g")  # positions on one chain: never two at once
+_KEYS = ("position", "rm_state")
+#: the chain tasks' records (registered by :mod:`torchrl_nrt.envs`)
+SPECS = (
+    EnvSpec("NChain-5", functools.partial(_make_nchain, 5), "nchain.rm", exclusive=(_CHAIN,), state_keys=_KEYS),
+    EnvSpec(
+        "NChain-9", functools.partial(_make_nchain, 9), "nchain.rm", exclusive=(_CHAIN,), paired_source="NChain-5",
+        state_keys=_KEYS,
+    ),
+    EnvSpec("NChain-F", make_nchain_f, "nchain_f.rm", state_keys=_KEYS),
+)  # fmt: skip

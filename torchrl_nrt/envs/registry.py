@@ -1,9 +1,11 @@
 """The registry behind :func:`torchrl_nrt.envs.make_env`.
 
-An env module registers a *builder* under each name it provides. A builder takes the user's
-options as keyword arguments and returns a :class:`Built`: the base TorchRL env (with whatever
-transforms the task itself needs, such as a step limit or a reward change), the machine the env
-pairs with, and the labeler conditions for that machine (see
+Each env name has one :class:`EnvSpec`: its builder, machine file, exclusive propositions, paired
+source, state keys and per-env defaults. Env modules list theirs in ``SPECS``;
+:mod:`torchrl_nrt.envs` registers them with :func:`register` (a user registers an own env the same
+way). A builder takes the user's options as keyword arguments and returns a :class:`Built`: the
+base TorchRL env (with whatever transforms the task itself needs, such as a step limit or a reward
+change), the machine the env pairs with, and the labeler conditions for that machine (see
 :mod:`torchrl_nrt.transforms.conditions`). :func:`make_env` then appends the labeler and the RM
 state transform, unless asked not to; :func:`make_stacked_env` appends the whole stack (labels,
 RM state, optionally the RM reward and the one-hot state) as one fused
@@ -18,7 +20,8 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from importlib import resources
 from typing import Any
 
 from torchrl.envs import Compose, EnvBase, TransformedEnv
@@ -28,7 +31,18 @@ from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms import LabelingTransform, RewardMachineStack, RewardMachineTransform
 
-__all__ = ["Built", "attach_machine", "build", "list_envs", "make_env", "make_stacked_env", "register"]
+__all__ = [
+    "Built",
+    "EnvSpec",
+    "attach_machine",
+    "build",
+    "env_spec",
+    "list_envs",
+    "load_rm",
+    "make_env",
+    "make_stacked_env",
+    "register",
+]
 
 
 @dataclass(frozen=True)
@@ -47,35 +61,89 @@ class Built:
 
 
 Builder = Callable[..., Built]
-_BUILDERS: dict[str, Builder] = {}
 
 
-def register(name: str) -> Callable[[Builder], Builder]:
-    """Registers ``builder`` under ``name`` (a decorator)."""
+@dataclass(frozen=True)
+class EnvSpec:
+    """Everything the project knows about one env name, in one record.
 
-    def deco(builder: Builder) -> Builder:
-        if name in _BUILDERS:
-            raise NRTError(f"env name {name!r} is registered twice")
-        _BUILDERS[name] = builder
-        return builder
+    Attributes:
+        name: the name :func:`make_env` takes.
+        builder: makes the env from the user's options (see :class:`Built`); its keyword defaults
+            are the env's option defaults.
+        machine: the shipped reward machine's file in ``torchrl_nrt/envs/machines``.
+        exclusive: groups of the machine's propositions that never hold together (positions on
+            one chain), declared when the machine is loaded.
+        paired_source: the source task the paper translates this target's reward from (a shipped
+            source artifact, :func:`~torchrl_nrt.envs.load_source`); ``None`` for a source task.
+        state_keys: the integer entries that identify a state (with the RM state) for a tabular
+            source agent (``recipes/train_source.py``); empty for envs no table can hold.
+        simulator: the simulator's own id (``"Ant-v5"``), for the record.
+        defaults: defaults of options that differ per env of one builder (checkpoints and goal
+            of the sparse MuJoCo tasks).
+    """
 
-    return deco
+    name: str
+    builder: Builder
+    machine: str
+    exclusive: tuple[tuple[str, ...], ...] = ()
+    paired_source: str | None = None
+    state_keys: tuple[str, ...] = ()
+    simulator: str | None = None
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+
+    def load_rm(self) -> RewardMachine:
+        """The shipped reward machine, checked strictly (no overlapping edges once ``exclusive`` is declared)."""
+        text = (resources.files("torchrl_nrt.envs") / "machines" / self.machine).read_text(encoding="utf-8")
+        source = f"torchrl_nrt/envs/machines/{self.machine}"
+        return RewardMachine.from_text(text, source=source, exclusive=self.exclusive, strict=True)
+
+
+_SPECS: dict[str, EnvSpec] = {}
+
+
+def register(spec: EnvSpec) -> EnvSpec:
+    """Makes ``spec.name`` known to :func:`make_env` (and :func:`load_rm`, :func:`env_spec`); returns ``spec``.
+
+    Raises:
+        NRTError: the name is registered already.
+    """
+    if spec.name in _SPECS:
+        raise NRTError(f"env name {spec.name!r} is registered twice")
+    _SPECS[spec.name] = spec
+    return spec
 
 
 def list_envs() -> list[str]:
     """The names :func:`make_env` accepts, sorted."""
-    return sorted(_BUILDERS)
+    return sorted(_SPECS)
 
 
-def _builder(name: str) -> Builder:
-    if name not in _BUILDERS:
+def env_spec(name: str) -> EnvSpec:
+    """The :class:`EnvSpec` of ``name``.
+
+    Raises:
+        NRTError: an unknown name (the message lists the known ones).
+    """
+    if name not in _SPECS:
         raise NRTError(f"unknown env {name!r}; known: {list_envs()!r}")
-    return _BUILDERS[name]
+    return _SPECS[name]
+
+
+def load_rm(name: str) -> RewardMachine:
+    """The shipped reward machine of env ``name``.
+
+    Raises:
+        NRTError: for an unknown name (the message lists the known names).
+    """
+    if name not in _SPECS:
+        raise NRTError(f"no reward machine is shipped for {name!r}; known: {list_envs()!r}")
+    return _SPECS[name].load_rm()
 
 
 def build(name: str, **options: Any) -> Built:
     """Runs the builder of ``name``; unknown options are an error naming the accepted ones."""
-    builder = _builder(name)
+    builder = env_spec(name).builder
     params = inspect.signature(builder).parameters
     takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
     unknown = sorted(set(options) - set(params))

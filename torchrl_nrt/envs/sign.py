@@ -33,10 +33,10 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchrl_nrt.envs._specs import done_spec
-from torchrl_nrt.envs.registry import Built, register
+from torchrl_nrt.envs.registry import Built, EnvSpec, load_rm
 from torchrl_nrt.errors import NRTError
 
-__all__ = ["DEFAULT_LAYOUT", "SignEnv"]
+__all__ = ["DEFAULT_LAYOUT", "SPECS", "SignEnv"]
 
 OBJECTS = ("red_key", "blue_box", "red_box")
 #: cell of each item on the default 5×5 grid, (row, col)
@@ -208,8 +208,6 @@ def _make_sign(
     seed: int | None = None,
 ) -> Built:
     """TextSign (``trap=False``, the grid source of the Sign experiment) or SignWithTrap (Fig. 10)."""
-    from torchrl_nrt.envs import load_rm
-
     env = SignEnv(
         size=size,
         layout=layout,
@@ -223,5 +221,9 @@ def _make_sign(
     return Built(env=env, rm=load_rm(name), conditions=_conditions(trap))
 
 
-register("TextSign")(functools.partial(_make_sign, "TextSign", False))
-register("SignWithTrap")(functools.partial(_make_sign, "SignWithTrap", True))
+_KEYS = ("position", "progress", "rm_state")
+#: the grid Sign tasks' records (registered by :mod:`torchrl_nrt.envs`)
+SPECS = (
+    EnvSpec("TextSign", functools.partial(_make_sign, "TextSign", False), "sign.rm", state_keys=_KEYS),
+    EnvSpec("SignWithTrap", functools.partial(_make_sign, "SignWithTrap", True), "sign_with_trap.rm", state_keys=_KEYS),
+)
