@@ -194,7 +194,7 @@ class ProductValues:
                 self.edges[k] = []
                 for a in range(self.num_actions):
                     td = state.clone().set("action", torch.tensor(a))
-                    out = self.base._step(td)
+                    out = self.base.step(td).get("next")
                     labels = self.labeler.label(td, out)
                     u_next = int(self.tracker.compiled.step(torch.tensor(u), labels)[0])
                     ended = bool(out.get("terminated").any()) or bool(terminal[u_next])
