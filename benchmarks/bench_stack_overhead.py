@@ -1,6 +1,6 @@
 """Per-step overhead of the full reward-machine transform stack on a TorchRL ``GymEnv("Ant-v5")`` rollout.
 
-Three arms, measured side by side in one run:
+The arms, measured side by side in one run:
 
 * **(a) bare**: ``GymEnv("Ant-v5")`` with an info dict reader for ``x_position`` and ``reward_ctrl``;
 * **(b) StepCounter**: the same env in a ``TransformedEnv`` with ``StepCounter()`` only, the cost of a
@@ -14,7 +14,9 @@ Three arms, measured side by side in one run:
   (one fused step; the labels and transition id kept local, so two entries fewer);
 * **(f) fused, all entries**: (e) writing the labels and transition id too (the fused step alone);
 * **(g) one no-op, (e)'s entries**: one transform writing constant entries of the shapes (e) writes
-  (the RM state, declared as a state entry, the one-hot and a reward entry): the floor of (e).
+  (the RM state, declared as a state entry, the one-hot and a reward entry): the floor of (e);
+* **(h) fused, tensor path**: (e) with its single-env Python path (``transforms/_scalar.py``) off, so
+  the stack runs its batched tensor step on the one env: what that path buys is (e) − (h).
 
 Each timed run is ``env.rollout(--steps, policy, break_when_any_done=False)`` with a
 ``RandomPolicy`` over the same action spec (the same sampling cost in each arm) after seeding torch
@@ -61,7 +63,10 @@ from torchrl_nrt.transforms import (
 )
 
 THRESHOLDS = {"c": 2.0, "e": 4.0, "f": 6.0, "g": 8.0, "a": 10.0}
-ARMS = ("bare", "StepCounter", "RM stack", "4 no-ops", "fused stack", "fused, all entries", "no-op, (e)'s entries")
+ARMS = (
+    "bare", "StepCounter", "RM stack", "4 no-ops", "fused stack", "fused, all entries", "no-op, (e)'s entries",
+    "fused, tensor path",
+)  # fmt: skip
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -91,10 +96,13 @@ def conditions() -> dict[str, dict[str, object]]:
     return {p: {"key": "x_position", "op": ">", "value": v} for p, v in THRESHOLDS.items()}
 
 
-def fused_stack(rm: RewardMachine, *, all_entries: bool) -> RewardMachineStack:
+def fused_stack(rm: RewardMachine, *, all_entries: bool, scalar_path: bool = True) -> RewardMachineStack:
     """The same four stages as :func:`rm_stack`, fused."""
     table = RewardTable.from_machine(rm)
-    return RewardMachineStack(rm, conditions(), table, one_hot=True, write_labels=all_entries, write_transition=all_entries)
+    return RewardMachineStack(
+        rm, conditions(), table, one_hot=True, write_labels=all_entries, write_transition=all_entries,
+        scalar_path=scalar_path,
+    )  # fmt: skip
 
 
 def rm_stack(rm: RewardMachine) -> Compose:
@@ -171,6 +179,7 @@ def build_arms(name: str, rm: RewardMachine) -> dict[str, EnvBase]:
         "fused stack": TransformedEnv(base_env(name), fused_stack(rm, all_entries=False)),
         "fused, all entries": TransformedEnv(base_env(name), fused_stack(rm, all_entries=True)),
         "no-op, (e)'s entries": TransformedEnv(base_env(name), NoOpEntries(len(rm.states))),
+        "fused, tensor path": TransformedEnv(base_env(name), fused_stack(rm, all_entries=False, scalar_path=False)),
     }
 
 
@@ -235,6 +244,7 @@ def markdown_table(res: dict[str, object]) -> str:
         "fused stack": "(e) + RewardMachineStack (the four stages fused; labels, transition kept local)",
         "fused, all entries": "(f) + RewardMachineStack writing every entry of (c)",
         "no-op, (e)'s entries": "(g) + one no-op transform writing (e)'s entries (the floor of (e))",
+        "fused, tensor path": "(h) (e) with its single-env Python path off (the tensor step on one env)",
     }
     rows = [
         "| arm | µs/step | overhead vs bare (µs/step) | overhead / StepCounter's |",

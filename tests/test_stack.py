@@ -84,10 +84,10 @@ def machine_and_table(seed: int, terminal_potential: str):
 def rollout_both(rm, props, table, labels, scheduled, batch_size, *, scalar=True, written=True):
     conditions = scripted_conditions(props)
     compose = Compose(*E.rm_stack(rm, conditions, 4, table))
-    fused = RewardMachineStack(rm, conditions, table, one_hot=True, write_labels=written, write_transition=written)
-    assert fused._fast is not None  # plain comparisons on a table-mode machine
-    if not scalar:
-        fused._fast = None  # force the tensor path
+    fused = RewardMachineStack(
+        rm, conditions, table, one_hot=True, write_labels=written, write_transition=written, scalar_path=scalar
+    )
+    assert fused.uses_scalar_path is scalar  # plain comparisons on a table-mode machine: it applies when asked
     out = []
     for stack in (compose, fused):
         env = TransformedEnv(ScriptedLabelEnv(labels, scheduled, batch_size=batch_size, reward_ctrl=True), stack)
@@ -139,9 +139,7 @@ def test_transforms_appended_or_inserted_into_the_stack_run_in_place(scalar):
 
     first, last = extras()
     expected_env = TransformedEnv(ScriptedLabelEnv(labels, scheduled), Compose(first, *E.rm_stack(rm, conditions, 4, table), last))
-    fused = RewardMachineStack(rm, conditions, table, one_hot=True)
-    if not scalar:
-        fused._fast = None
+    fused = RewardMachineStack(rm, conditions, table, one_hot=True, scalar_path=scalar)
     env = TransformedEnv(ScriptedLabelEnv(labels, scheduled), fused)
     first, last = extras()
     env.append_transform(last)  # reads "shaped_reward": must run after the fused step

@@ -1,16 +1,17 @@
-"""The single-env fast path of :class:`~torchrl_nrt.transforms.RewardMachineStack`.
+"""The single-env fast path of :class:`~torchrl_nrt.transforms.RewardMachineStack` (``scalar_path=True``).
 
 With one env on the CPU (``GymEnv`` and friends, batch size ``[]``) every tensor op of the
 stack's step costs its dispatch (a few µs) for one number. :class:`ScalarStack` holds the same
 tables as Python lists and reads the label entries as Python numbers, so one step is one entry
-read per labelled quantity, a few list lookups and float operations, and one write per entry. The
-results equal the tensor path's (tested on random label streams), which the stack uses for every
+read per labelled quantity, a few list lookups and float operations, and one write per entry.
+The next state, transition and labels are those of the tensor path; the reward is summed in
+Python floats (float64) where the tensor path sums float32 tensors, so the two agree to float32
+rounding (tested on random machines and label streams). The stack uses the tensor path for every
 other batch shape and device, and when the labels come from a label function.
 
-Hand-written rather than ``torch.compile``: a compiled graph's call overhead is itself tens of
-µs, the size of the whole step here. Written as one flat method on plain attributes because in a
-rollout every extra Python call and ``nn.Module`` attribute lookup between two simulator steps
-runs cold (``benchmarks/bench_stack_overhead.py``).
+Hand-written rather than ``torch.compile``: a compiled graph's call overhead is of the size of the
+whole step here. What the path saves per step is arm (h) of ``benchmarks/bench_stack_overhead.py``
+(figures in ``docs/benchmarks.md``).
 """
 
 from __future__ import annotations

@@ -62,8 +62,12 @@ class RewardMachineStateObservation(Transform):
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         u = require(next_tensordict, self.in_keys[0], type(self).__name__, "; put a RewardMachineTransform first")
-        next_tensordict.set(self.out_keys[0], self.eye[u])
-        return next_tensordict
+        return self.write(u, next_tensordict)
+
+    def write(self, u: torch.Tensor, tensordict: TensorDictBase) -> TensorDictBase:
+        """Writes the one-hot rows of state indices ``u`` into ``tensordict`` (shared with the fused stack)."""
+        tensordict.set(self.out_keys[0], self.eye[u])
+        return tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._call(tensordict_reset)

@@ -118,17 +118,39 @@ class RewardMachineTransform(Transform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         u = require(tensordict, self.state_key, type(self).__name__, "; was the env reset?")
-        u_next, transition = self.compiled.step(u, self._labels(next_tensordict))
+        self.write_step(u, self._labels(next_tensordict), next_tensordict)
+        return next_tensordict
+
+    def write_step(
+        self,
+        u: torch.Tensor,
+        labels: torch.Tensor,
+        next_tensordict: TensorDictBase,
+        *,
+        write_transition: bool = True,
+        owner: str | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """One machine step from states ``u`` on ``labels``, written into ``next_tensordict``.
+
+        Writes the next state (and the transition id unless ``write_transition`` is false) and sets
+        ``terminated`` and ``done`` where the machine entered a terminal state. The one home of
+        this step for every tensor path (this transform's ``_step`` and
+        :class:`~torchrl_nrt.transforms.RewardMachineStack`'s).
+
+        Returns:
+            ``(next state indices, transition ids)``.
+        """
+        u_next, transition = self.compiled.step(u, labels)
         next_tensordict.set(self.state_key, u_next)
-        next_tensordict.set(self.transition_key, transition)
+        if write_transition:
+            next_tensordict.set(self.transition_key, transition)
         if self._has_terminals:
             ended = self.compiled.terminal[u_next]
-            if ended.device.type == "cpu" and not ended.any():
-                return next_tensordict  # nothing to flag (on CPU the check costs less than the writes)
-            for key in (self.terminated_key, self.done_key):
-                flag = require(next_tensordict, key, type(self).__name__)
-                next_tensordict.set(key, flag | ended.reshape(flag.shape))
-        return next_tensordict
+            if ended.device.type != "cpu" or ended.any():  # on CPU the check costs less than the writes
+                for key in (self.terminated_key, self.done_key):
+                    flag = require(next_tensordict, key, owner or type(self).__name__)
+                    next_tensordict.set(key, flag | ended.reshape(flag.shape))
+        return u_next, transition
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Not available: RM state tracking needs the env's step order.

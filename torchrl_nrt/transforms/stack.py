@@ -75,6 +75,12 @@ class RewardMachineStack(Compose):
         write_labels: also write the labels entry (``labels_key``).
         write_transition: also write the transition id (``transition_key``; needed to relabel
             stored data with :meth:`RewardMachineReward.forward`).
+        scalar_path: step one env (batch size ``[]``) on the CPU through the Python path of
+            ``transforms/_scalar.py`` when it applies (plain comparisons, a table-mode machine):
+            the same machine step and labels as the tensor step, the reward summed in Python floats
+            (float64), so it agrees with the tensor step's float32 to rounding (tested); what it
+            saves per step is measured by ``benchmarks/bench_stack_overhead.py``, arm (h).
+            ``False``: always the tensor step. :attr:`uses_scalar_path` tells which applies.
         labels_key, state_key, transition_key, onehot_key: the entries (module defaults).
         reward_key, out_key, add_env_reward, control_key, forward_key: see :class:`RewardMachineReward`.
     """
@@ -99,6 +105,7 @@ class RewardMachineStack(Compose):
         add_env_reward: bool = True,
         control_key: NestedKey = "reward_ctrl",
         forward_key: NestedKey = "reward_forward",
+        scalar_path: bool = True,
     ) -> None:
         labeler = LabelingTransform(rm, conditions, fn=fn, in_keys=in_keys, out_key=labels_key)
         tracker = RewardMachineTransform(rm, labels_key=labels_key, state_key=state_key, transition_key=transition_key)
@@ -125,7 +132,12 @@ class RewardMachineStack(Compose):
         self._own = len(parts)
         self._dropped = [k for k, keep in ((labels_key, write_labels), (transition_key, write_transition)) if not keep]
         assert not any(stage.in_keys_inv for stage in parts), "_inv_call below skips the inverse pass"
-        self._fast = self._fast_path(labeler, table, write_labels, write_transition)
+        self._fast = self._fast_path(labeler, table, write_labels, write_transition) if scalar_path else None
+
+    @property
+    def uses_scalar_path(self) -> bool:
+        """Whether one env on the CPU steps through the Python path (see ``scalar_path``)."""
+        return self._fast is not None
 
     def _fast_path(
         self, labeler: LabelingTransform, table: RewardTable | None, write_labels: bool, write_transition: bool
@@ -193,24 +205,16 @@ class RewardMachineStack(Compose):
         u = require(tensordict, state_key, type(self).__name__, "; was the env reset?")
         if fast is not None and u.ndim == 0 and u.is_cpu:
             return fast.step(int(u), next_tensordict)
-        tracker, compiled = self.tracker, self.tracker.compiled
+        tracker, owner = self.tracker, type(self).__name__
         labels = self.labeler.label(tensordict, next_tensordict)
-        u_next, transition = compiled.step(u, labels)
-        next_tensordict.set(tracker.state_key, u_next)
         if tracker.labels_key not in self._dropped:
             next_tensordict.set(tracker.labels_key, labels)
-        if tracker.transition_key not in self._dropped:
-            next_tensordict.set(tracker.transition_key, transition)
-        if tracker._has_terminals:
-            ended = compiled.terminal[u_next]
-            if ended.device.type != "cpu" or ended.any():
-                for key in (tracker.terminated_key, tracker.done_key):
-                    flag = require(next_tensordict, key, type(self).__name__)
-                    next_tensordict.set(key, flag | ended.reshape(flag.shape))
+        write_transition = tracker.transition_key not in self._dropped
+        u_next, transition = tracker.write_step(u, labels, next_tensordict, write_transition=write_transition, owner=owner)
         if self.rewarder is not None:
-            self.rewarder.write_reward(u, u_next, transition, next_tensordict, owner=type(self).__name__)
+            self.rewarder.write_reward(u, u_next, transition, next_tensordict, owner=owner)
         if self.observer is not None:
-            next_tensordict.set(self.observer.out_keys[0], self.observer.eye[u_next])
+            self.observer.write(u_next, next_tensordict)
         return next_tensordict
 
     # TorchRL calls the four methods below on every step. The stack's own stages need none of them,
