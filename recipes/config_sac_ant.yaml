@@ -11,8 +11,9 @@ env:
   name: SparseAnt            # SparseAnt | SparseHalfCheetah | SparseHopper | SparseCheetahDMC
   max_steps: 1000            # episode limit (truncation)
   control_penalty: true      # add the control cost to the sparse reward every step
-  checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7); else four
-                             # x positions, e.g. [2,4,6,8] for the paper's A.3 spacing
+  checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7); else increasing
+                             # x positions, e.g. [2,4,6,8] for the paper's A.3 spacing; another count than
+                             # four gives a chain machine with that many checkpoints (translated as usual)
   goal: null                 # null: the env's default goal x
   machine_dir: null          # a folder written by `nrt generate` (machine.rm + labeler.json) to use instead
                              # of the shipped machine; null: the shipped one

@@ -28,7 +28,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 from utils_common import Config
 
-from torchrl_nrt.envs import load_rm, load_source, make_env, make_stacked_env, paired_source
+from torchrl_nrt.envs import load_source, make_env, make_stacked_env, paired_source, task_machine
 from torchrl_nrt.generation import load_generated
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
@@ -53,7 +53,8 @@ def target_machine(cfg: Config) -> tuple[RewardMachine, dict[str, Any] | None]:
     """The target's machine and labeler conditions: generated (``env.machine_dir``) or shipped (``None``)."""
     if cfg.env.machine_dir:
         return load_generated(cfg.env.machine_dir)
-    return load_rm(cfg.env.name), None
+    checkpoints = cfg.env.get("checkpoints")  # the sparse MuJoCo tasks: their count sets the machine
+    return task_machine(cfg.env.name, **({} if checkpoints is None else {"checkpoints": tuple(checkpoints)})), None
 
 
 def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:

@@ -67,7 +67,7 @@ def test_no_control_penalty_is_zero_until_the_goal():
 
 
 def test_checkpoint_options_are_checked():
-    with pytest.raises(NRTError, match=r"four increasing checkpoints before the goal, got checkpoints=\(1\.0, 3\.0, 2\.0, 4\.0\), goal=5\.0"):
+    with pytest.raises(NRTError, match=r"needs increasing checkpoints before the goal, got checkpoints=\(1\.0, 3\.0, 2\.0, 4\.0\), goal=5\.0"):
         checkpoint_conditions((1.0, 3.0, 2.0, 4.0), 5.0)
     with pytest.raises(NRTError, match=r"'SparseAnt' does not take option\(s\) \['speed'\]"):
         make_env("SparseAnt", speed=3)
@@ -152,3 +152,42 @@ def test_vector_copies_step_like_single_envs_and_reset_alone():
         batched.close()
         for env in singles:
             env.close()
+
+
+def test_any_number_of_checkpoints_gives_a_chain_of_that_length():
+    from torchrl_nrt.envs import task_machine
+    from torchrl_nrt.envs.mujoco import checkpoint_machine
+
+    points = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
+    env = make_env("SparseAnt", checkpoints=points, goal=5.0, seed=0)
+    rm = env.transform[-1].rm
+    assert rm == task_machine("SparseAnt", checkpoints=points) == checkpoint_machine("SparseAnt", points)
+    assert len(rm.states) == 10 and rm.terminal_states == (9,) and rm.accepting_states == (9,)
+    assert rm.lint() == []  # every state reachable, no dead end, every proposition used on its own edges
+    labeler = env.transform[-2]
+    assert labeler.propositions == rm.propositions == ("a", *(f"c{i}" for i in range(1, 9)))
+    # the chain moves one state per checkpoint passed: scripted x positions 0 -> 5.2 in 0.1 m steps
+    from tensordict import TensorDict
+
+    u = torch.tensor(0)
+    visited = [0]
+    for x in torch.arange(0.1, 5.3, 0.1, dtype=torch.float64):
+        td = TensorDict({"x_position": x}, batch_size=[])
+        u = rm.next_state(u, labeler.label(td, td))
+        visited.append(int(u))
+    assert sorted(set(visited)) == list(range(10)) and visited == sorted(visited)
+    env.close()
+    assert task_machine("SparseAnt") == task_machine("SparseAnt", checkpoints=(1, 2, 3, 4)) == load_rm("SparseAnt")
+
+
+def test_a_denser_target_machine_pays_every_checkpoint():
+    from torchrl_nrt.envs import load_source, task_machine
+    from torchrl_nrt.translation import match, translate
+
+    source = load_source("NChain-F")
+    target = task_machine("SparseAnt", checkpoints=(0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0))
+    table = translate(source.potentials, match(source.rm, target), target)
+    phi = table.potentials.tolist()
+    inner = phi[:-1]  # states 0..8 along the chain, then the goal
+    assert all(b > a for a, b in zip(inner, inner[1:])), phi  # strictly rising: every checkpoint pays
+    assert phi[0] == 0.0 and phi[-1] == pytest.approx(500.0) and max(phi) == pytest.approx(500.0)

@@ -37,6 +37,7 @@ from torchrl_nrt.envs.registry import (
     make_env,
     make_stacked_env,
     register,
+    task_machine,
 )
 from torchrl_nrt.errors import NRTError
 
@@ -58,6 +59,7 @@ __all__ = [
     "paired_source",
     "register",
     "source_names",
+    "task_machine",
 ]
 
 for _spec in (*nchain.SPECS, *sign.SPECS, *mujoco.SPECS, *miniworld_sign.SPECS):

@@ -47,8 +47,16 @@ from torchrl.envs.libs.gym import default_info_dict_reader
 from torchrl_nrt.envs.registry import Built, EnvSpec, load_rm
 from torchrl_nrt.envs.sparse_goal import SparseGoalReward
 from torchrl_nrt.errors import NRTError
+from torchrl_nrt.rm.machine import RewardMachine
 
-__all__ = ["CHECKPOINT_PROPOSITIONS", "DEFAULTS", "SPECS", "checkpoint_conditions"]
+__all__ = [
+    "CHECKPOINT_PROPOSITIONS",
+    "DEFAULTS",
+    "SPECS",
+    "checkpoint_conditions",
+    "checkpoint_machine",
+    "checkpoint_propositions",
+]
 
 #: the A.3 machine's propositions for the 1st..4th checkpoint and the goal
 CHECKPOINT_PROPOSITIONS = ("c", "e", "f", "g", "a")
@@ -62,19 +70,65 @@ DEFAULTS: dict[str, tuple[str, tuple[float, ...], float]] = {
 }
 
 
+def checkpoint_propositions(n: int) -> tuple[str, ...]:
+    """The propositions of an ``n``-checkpoint machine, checkpoints first and the goal ``a`` last.
+
+    Four checkpoints keep the A.3 machine's names (``c, e, f, g``); any other count numbers them
+    ``c1 .. cn``.
+
+    Examples:
+        >>> checkpoint_propositions(4), checkpoint_propositions(2)
+        (('c', 'e', 'f', 'g', 'a'), ('c1', 'c2', 'a'))
+    """
+    if n < 1:
+        raise NRTError(f"a sparse MuJoCo machine needs at least one checkpoint, got {n!r}")
+    return CHECKPOINT_PROPOSITIONS if n == 4 else (*(f"c{i}" for i in range(1, n + 1)), "a")
+
+
 def checkpoint_conditions(checkpoints: Sequence[float], goal: float) -> dict[str, dict[str, Any]]:
-    """Label conditions of the A.3 machine: ``x_position`` past each checkpoint and past the goal.
+    """Label conditions of the checkpoint machine: ``x_position`` past each checkpoint and past the goal.
 
     Raises:
-        NRTError: unless there are four checkpoints, increasing, all before the goal.
+        NRTError: unless the checkpoints (at least one) increase and all lie before the goal.
     """
     points = [float(x) for x in checkpoints]
-    if len(points) != 4 or any(b <= a for a, b in zip(points, points[1:])) or points[-1] >= goal:
+    if not points or any(b <= a for a, b in zip(points, points[1:])) or points[-1] >= goal:
         raise NRTError(
-            f"the A.3 machine needs four increasing checkpoints before the goal, got checkpoints={tuple(checkpoints)!r}, "
+            f"the checkpoint machine needs increasing checkpoints before the goal, got checkpoints={tuple(checkpoints)!r}, "
             f"goal={goal!r}"
         )
-    return {p: {"key": "x_position", "op": ">", "value": x} for p, x in zip(CHECKPOINT_PROPOSITIONS, [*points, goal])}
+    names = checkpoint_propositions(len(points))
+    return {p: {"key": "x_position", "op": ">", "value": x} for p, x in zip(names, [*points, goal], strict=True)}
+
+
+def checkpoint_machine(name: str, checkpoints: Sequence[float] | None = None, goal_reward: float = 1000.0) -> RewardMachine:
+    """The machine of sparse task ``name`` with ``checkpoints`` (``None``: the task's defaults).
+
+    Four checkpoints give the shipped A.3 machine (``load_rm(name)``). Any other count gives the same
+    chain with that many checkpoints: state ``i`` moves to ``i + 1`` when ``x`` passes checkpoint
+    ``i + 1`` (control cost on every edge), the last inner state ends in the terminal state on the
+    goal, paying ``goal_reward``. The one home of the machine for the env and for translation.
+
+    Examples:
+        >>> rm = checkpoint_machine("SparseAnt", [0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4])
+        >>> len(rm.states), rm.terminal_states, rm.propositions[:2], rm.accepting_states
+        (10, (9,), ('a', 'c1'), (9,))
+        >>> checkpoint_machine("SparseAnt") == load_rm("SparseAnt")
+        True
+    """
+    n = len(DEFAULTS[name][1] if checkpoints is None else checkpoints)
+    if n == 4:
+        return load_rm(name)
+    names = checkpoint_propositions(n)
+    lines = ["0  # initial state", f"[{n + 1}]  # terminal state: the goal"]
+    for i, p in enumerate(names):
+        reward = f"ConstantRewardFunction({float(goal_reward)!r})" if p == "a" else "RewardControl()"
+        lines += [f"({i}, {i}, '!{p}', RewardControl())", f"({i}, {i + 1}, '{p}', {reward})"]
+    return RewardMachine.from_text("\n".join(lines), source=f"{name} with {n} checkpoints", strict=True)
+
+
+def _machine_for(name: str, *, checkpoints: Sequence[float] | None = None, goal_reward: float = 1000.0, **_: Any) -> RewardMachine:
+    return checkpoint_machine(name, checkpoints, goal_reward)
 
 
 def _info_reader(shape: tuple[int, ...] = ()) -> default_info_dict_reader:
@@ -146,7 +200,8 @@ def _build(
 ) -> Built:
     _, default_points, default_goal = DEFAULTS[name]
     goal = default_goal if goal is None else float(goal)
-    conditions = checkpoint_conditions(default_points if checkpoints is None else checkpoints, goal)
+    points = default_points if checkpoints is None else checkpoints
+    conditions = checkpoint_conditions(points, goal)
     if max_steps < 1 or num_envs < 1 or num_workers < 1:
         raise NRTError(
             f"max_steps, num_envs and num_workers must be positive, got {max_steps!r}, {num_envs!r} and {num_workers!r}"
@@ -158,7 +213,7 @@ def _build(
     env.append_transform(sparse)
     if seed is not None:
         env.set_seed(seed)
-    return Built(env=env, rm=load_rm(name), conditions=conditions)
+    return Built(env=env, rm=checkpoint_machine(name, points, goal_reward), conditions=conditions)
 
 
 #: the sparse MuJoCo tasks' records (registered by :mod:`torchrl_nrt.envs`), made from :data:`DEFAULTS`
@@ -170,6 +225,7 @@ SPECS = tuple(
         paired_source="NChain-F",
         simulator=simulator,
         defaults={"checkpoints": checkpoints, "goal": goal},
+        machine_for=functools.partial(_machine_for, name),
     )
     for name, (simulator, checkpoints, goal) in DEFAULTS.items()
 )

@@ -42,6 +42,7 @@ __all__ = [
     "make_env",
     "make_stacked_env",
     "register",
+    "task_machine",
 ]
 
 
@@ -81,6 +82,8 @@ class EnvSpec:
         simulator: the simulator's own id (``"Ant-v5"``), for the record.
         defaults: defaults of options that differ per env of one builder (checkpoints and goal
             of the sparse MuJoCo tasks).
+        machine_for: the machine for given options when they change it (the sparse MuJoCo
+            tasks' ``checkpoints``); ``None``: the shipped machine whatever the options.
     """
 
     name: str
@@ -91,6 +94,7 @@ class EnvSpec:
     state_keys: tuple[str, ...] = ()
     simulator: str | None = None
     defaults: Mapping[str, Any] = field(default_factory=dict)
+    machine_for: Callable[..., RewardMachine] | None = None
 
     def load_rm(self) -> RewardMachine:
         """The shipped reward machine, checked strictly (no overlapping edges once ``exclusive`` is declared)."""
@@ -128,6 +132,19 @@ def env_spec(name: str) -> EnvSpec:
     if name not in _SPECS:
         raise NRTError(f"unknown env {name!r}; known: {list_envs()!r}")
     return _SPECS[name]
+
+
+def task_machine(name: str, **options: Any) -> RewardMachine:
+    """The machine :func:`make_env` attaches to ``name`` built with ``options``, without building the env.
+
+    The shipped machine unless the options change it (``checkpoints`` of the sparse MuJoCo tasks).
+
+    Examples:
+        >>> len(task_machine("SparseAnt").states), len(task_machine("SparseAnt", checkpoints=[1, 2], goal=3).states)
+        (6, 4)
+    """
+    spec = env_spec(name)
+    return spec.load_rm() if spec.machine_for is None else spec.machine_for(**options)
 
 
 def load_rm(name: str) -> RewardMachine:
