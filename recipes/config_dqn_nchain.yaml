@@ -3,7 +3,8 @@
 #   python recipes/dqn_nchain.py variant=dqn seed=1 collector.total_frames=50000 logger.backend=csv
 # The reward translation (nrt) and logger sections are in config_shared.yaml; this file overrides them where it sets them.
 
-variant: dqn-nrt-reward      # dqn (the task's reward only) | dqn-nrt-reward (reward + translated δ, Eq. 3)
+variant: dqn-nrt-reward      # dqn (the task's reward only) | dqn-nrt-reward (reward + translated δ, Eq. 3) | dqn-crm | dqn-nrt-crm
+                             # (the same two, each sampled step replayed from every RM state: counterfactual experiences)
 seed: 0                      # torch seed (the chain's dynamics are deterministic)
 threads: 1                   # torch intra-op threads (null: torch's default); 1 is the fastest measured here (docs/benchmarks.md)
 

@@ -6,7 +6,9 @@ machine (isomorphic: both chains share the A.2.2 structure), the translated edge
 (Eq. 7), DQN on ``reward + δ`` (Eq. 3), greedy evaluation of the success rate (the accepting RM
 state reached: the flag grabbed) and the true task return, checkpoints, a results file and a plot.
 
-``variant``: ``dqn`` (the task's reward only) or ``dqn-nrt-reward`` (the translated reward).
+``variant``: ``dqn`` (the task's reward only), ``dqn-nrt-reward`` (the translated reward), and the
+same two with counterfactual experiences (``dqn-crm``, ``dqn-nrt-crm``: every sampled step replayed
+from each RM state, :class:`torchrl_nrt.replay.CounterfactualReplayBuffer`).
 
 Run::
 
@@ -24,7 +26,6 @@ import torch
 import tqdm
 from plot_results import plot_runs
 from tensordict.nn import TensorDictSequential
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from utils_common import (
@@ -42,7 +43,7 @@ from utils_common import (
     save_checkpoint,
     setup_torch,
 )
-from utils_dqn import DQN_VARIANTS, evaluate_batched, make_nchain_env, make_qvalue_actor, uses_translation
+from utils_dqn import DQN_VARIANTS, evaluate_batched, make_nchain_env, make_qvalue_actor, make_replay_buffer, uses_translation
 from utils_ppo import accepting_indices, maybe_translate, target_machine, train_metrics
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
@@ -81,7 +82,7 @@ def main(argv: list[str]) -> dict[str, float]:
     else:
         target_updater = SoftUpdate(loss_module, tau=cfg.loss.tau)
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size)
+    buffer = make_replay_buffer(cfg, table)  # *-crm: each sampled step replayed from every RM state
     state = {"loss": loss_module, "optim": optim, "exploration": greedy}
     saved_buffer = buffer if cfg.checkpoint.buffer else None
 

@@ -1,8 +1,8 @@
 """Builders for the off-policy recipes: config, the NChain env, the Q network, evaluation, logging, checkpoints.
 
-``dqn_nchain.py`` reads top to bottom and calls these; ``sac_ant.py`` shares the config loader, the
-logger, the results row and the checkpoint helpers. The reward translation, the target machine,
-the per-batch metrics and the results file come from ``utils_ppo.py``.
+``dqn_nchain.py`` reads top to bottom and calls these (``sac_ant.py`` uses ``uses_translation``).
+The reward translation, the target machine and the per-batch metrics come from ``utils_ppo.py``,
+the config, logger, results rows and checkpoints from ``utils_common.py``.
 """
 
 from __future__ import annotations
@@ -11,20 +11,27 @@ from typing import Any
 
 import torch
 from torch import nn
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import CatTensors, ExplorationType, RewardSum, TransformedEnv, set_exploration_type
 from torchrl.modules import MLP, QValueActor
 from utils_common import Config
 from utils_ppo import target_machine
 
 from torchrl_nrt.envs import make_stacked_env
+from torchrl_nrt.replay import CounterfactualReplayBuffer, counterfactual_states
 from torchrl_nrt.rm.reward_table import RewardTable
 
-DQN_VARIANTS = ("dqn", "dqn-nrt-reward")
+DQN_VARIANTS = ("dqn", "dqn-nrt-reward", "dqn-crm", "dqn-nrt-crm")
 
 
 def uses_translation(variant: str) -> bool:
-    """The ``*-nrt-reward`` variants train on the translated reward."""
-    return variant.endswith("-nrt-reward")
+    """The ``*-nrt-reward`` and ``*-nrt-crm`` variants train on the translated reward."""
+    return "-nrt-" in variant
+
+
+def uses_crm(variant: str) -> bool:
+    """The ``*-crm`` variants replay every sampled step from each RM state (counterfactual experiences)."""
+    return variant.endswith("-crm")
 
 
 # ---------------------------------------------------------------------------------------- DQN on NChain
@@ -40,18 +47,48 @@ def make_nchain_env(cfg: Config, table: RewardTable | None, num_envs: int) -> Tr
     rm, conditions = target_machine(cfg)  # conditions: None for the shipped machine, else `nrt generate`'s
     machine = {} if conditions is None else {"rm": rm, "conditions": conditions}
     # labels, RM state, "shaped_reward" = reward + δ (Eq. 3) and the one-hot state, in one transform
+    crm = uses_crm(cfg.variant)  # the buffer re-steps stored data: it needs the labels and the env's own terminated
     env = make_stacked_env(
         cfg.env.name,
         table,
         one_hot=cfg.model.rm_observation,
+        write_labels=crm,
+        write_env_terminated=crm,
         batch_size=[num_envs],
         max_steps=cfg.env.max_steps,
         **machine,
     )
     if cfg.model.rm_observation:
-        env.append_transform(CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False))
+        env.append_transform(policy_observation())
     env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
     return env
+
+
+def policy_observation() -> CatTensors:
+    """The Q network's input with the RM state observed: the position one-hot and the RM state one-hot."""
+    return CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False)
+
+
+def make_replay_buffer(cfg: Config, table: RewardTable | None) -> TensorDictReplayBuffer:
+    """The replay buffer; for the ``*-crm`` variants a :class:`CounterfactualReplayBuffer`.
+
+    A counterfactual buffer draws ``buffer.batch_size // K`` stored steps and replays each from the
+    machine's ``K`` non-terminal states, so a gradient step sees about ``buffer.batch_size`` rows in
+    every variant.
+
+    Raises:
+        SystemExit: a ``*-crm`` variant without ``model.rm_observation`` (the Q network must see the RM state).
+    """
+    storage = LazyTensorStorage(cfg.buffer.size)
+    if not uses_crm(cfg.variant):
+        return TensorDictReplayBuffer(storage=storage, batch_size=cfg.buffer.batch_size)
+    if not cfg.model.rm_observation:
+        raise SystemExit(f"variant={cfg.variant} needs model.rm_observation=true: the Q network must see the RM state")
+    rm = target_machine(cfg)[0]
+    k = len(counterfactual_states(rm))
+    return CounterfactualReplayBuffer(
+        rm, table, storage=storage, batch_size=max(cfg.buffer.batch_size // k, 1), observation_transform=policy_observation()
+    )
 
 
 def make_qvalue_actor(cfg: Config, env: TransformedEnv) -> QValueActor:

@@ -57,3 +57,25 @@ def test_dqn_nchain_main_in_process(recipes, tmp_path):
     # ε anneals from 1 over the 128 frames after warm-up: 1 - 0.95 x 32 / 128 after the first warm batch
     eps = dict(scalar(run, "train/epsilon"))
     assert eps[32] == 1.0 and eps[64] == pytest.approx(1 - 0.95 * 32 / 128, abs=1e-5) and eps[256] == pytest.approx(0.05, abs=1e-5)
+
+
+@pytest.mark.parametrize("variant", ["dqn-crm", "dqn-nrt-crm"])
+def test_dqn_nchain_with_counterfactual_experiences(recipes, tmp_path, variant):
+    import dqn_nchain
+    from utils_common import load_config
+    from utils_dqn import DQN_VARIANTS, make_replay_buffer
+
+    from torchrl_nrt.replay import CounterfactualReplayBuffer
+
+    args = [
+        f"variant={variant}", "collector.total_frames=128", "collector.frames_per_batch=32", "collector.init_random_frames=64",
+        "eval.interval=64", "buffer.batch_size=60", "loss.num_updates=1", "model.hidden=[16]", "logger.backend=csv",
+        f"logger.dir={tmp_path}",
+    ]  # fmt: skip
+    final = dqn_nchain.main(args)
+    assert 0.0 <= final["eval/success_rate"] <= 1.0
+    buffer = make_replay_buffer(load_config(dqn_nchain.CONFIG, args, DQN_VARIANTS), None)
+    assert isinstance(buffer, CounterfactualReplayBuffer) and buffer.num_counterfactuals == 5  # NChain-9: 5 inner states
+    assert buffer.batch_size == 12  # 12 stored steps x 5 states = the 60 rows of a gradient step
+    with pytest.raises(SystemExit, match="needs model.rm_observation=true"):
+        make_replay_buffer(load_config(dqn_nchain.CONFIG, [*args, "model.rm_observation=false"], DQN_VARIANTS), None)

@@ -217,6 +217,8 @@ def make_stacked_env(
     rm: RewardMachine | None = None,
     conditions: Mapping[str, Any] | None = None,
     one_hot: bool = False,
+    write_labels: bool = False,
+    write_env_terminated: bool = False,
     **options: Any,
 ) -> TransformedEnv:
     """The TorchRL env ``name`` with one fused :class:`~torchrl_nrt.transforms.RewardMachineStack`.
@@ -233,6 +235,8 @@ def make_stacked_env(
             ``nrt generate``.
         conditions: the labeler conditions of ``rm`` (with ``rm``).
         one_hot: also write the one-hot RM state (``"rm_state_onehot"``).
+        write_labels, write_env_terminated: also write the labels and the env's own ``terminated``
+            (what :class:`~torchrl_nrt.replay.CounterfactualReplayBuffer` reads from stored data).
         **options: the env's own options (see each builder's docstring).
 
     Raises:
@@ -250,7 +254,9 @@ def make_stacked_env(
     built = build(name, **options)
     if rm is None or conditions is None:
         rm, conditions = built.rm, built.conditions
-    stack = RewardMachineStack(rm, conditions, table, one_hot=one_hot)
+    stack = RewardMachineStack(
+        rm, conditions, table, one_hot=one_hot, write_labels=write_labels, write_env_terminated=write_env_terminated
+    )
     if isinstance(built.env, TransformedEnv):
         built.env.append_transform(stack)
         return built.env

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from torchrl_nrt.transforms.conditions import AllOf, AnyOf, Compare, Condition, NotOf, condition_from_dict
 from torchrl_nrt.transforms.keys import (
+    ENV_TERMINATED_KEY,
     RM_LABELS_KEY,
     RM_STATE_KEY,
     RM_STATE_ONEHOT_KEY,
@@ -29,6 +30,7 @@ from torchrl_nrt.transforms.rm_state import RewardMachineTransform
 from torchrl_nrt.transforms.stack import RewardMachineStack
 
 __all__ = [
+    "ENV_TERMINATED_KEY",
     "RM_LABELS_KEY",
     "RM_STATE_KEY",
     "RM_STATE_ONEHOT_KEY",

@@ -100,6 +100,7 @@ class StackKeys:
     control: NestedKey | None
     forward: NestedKey | None
     onehot: NestedKey | None
+    env_terminated: NestedKey | None = None  # None: the env's own terminated is not written
 
 
 class ScalarStack:
@@ -161,6 +162,8 @@ class ScalarStack:
             next_tensordict.set(k.labels, self.label_rows[bits].clone())
         if k.transition is not None:
             next_tensordict.set(k.transition, torch.tensor(t))
+        if k.env_terminated is not None:
+            next_tensordict.set(k.env_terminated, require(next_tensordict, k.terminated, k.owner).clone())
         if ended:
             for key in (k.terminated, k.done):
                 next_tensordict.set(key, torch.ones_like(require(next_tensordict, key, k.owner)))

@@ -8,6 +8,7 @@ Examples:
 from __future__ import annotations
 
 __all__ = [
+    "ENV_TERMINATED_KEY",
     "RM_LABELS_KEY",
     "RM_STATE_KEY",
     "RM_STATE_ONEHOT_KEY",
@@ -25,3 +26,6 @@ RM_TRANSITION_KEY = "rm_transition"
 RM_STATE_ONEHOT_KEY = "rm_state_onehot"
 #: the reward plus the RM reward term, when written beside ``reward``.
 SHAPED_REWARD_KEY = "shaped_reward"
+#: bool ``[*batch, 1]``: the env's own ``terminated`` before the machine's terminal states are
+#: added (written on request: counterfactual replay needs to tell the two apart).
+ENV_TERMINATED_KEY = "env_terminated"

@@ -55,6 +55,9 @@ class RewardMachineTransform(Transform):
         transition_key: the transition id entry (see :mod:`torchrl_nrt.rm.compiled`).
         step_on_reset: take the transition on the reset observation's labels.
         terminated_key, done_key: the flags set when the machine reaches a terminal state.
+        env_terminated_key: also write the env's own ``terminated`` there, before the machine's
+            terminal states are added (``None``: not written; see
+            :class:`~torchrl_nrt.replay.CounterfactualReplayBuffer`).
         max_table_bits: see :class:`~torchrl_nrt.rm.compiled.CompiledRewardMachine`.
     """
 
@@ -68,6 +71,7 @@ class RewardMachineTransform(Transform):
         step_on_reset: bool = False,
         terminated_key: NestedKey = "terminated",
         done_key: NestedKey = "done",
+        env_terminated_key: NestedKey | None = None,
         max_table_bits: int = DEFAULT_MAX_TABLE_BITS,
     ) -> None:
         super().__init__(in_keys=[labels_key], out_keys=[state_key, transition_key])
@@ -76,6 +80,7 @@ class RewardMachineTransform(Transform):
         self.step_on_reset = step_on_reset
         self.terminated_key = terminated_key
         self.done_key = done_key
+        self.env_terminated_key = env_terminated_key
         self._has_terminals = bool(rm.terminal_states)
 
     @property
@@ -114,6 +119,8 @@ class RewardMachineTransform(Transform):
             transition = torch.where(reset, transition, prev_t)
         tensordict_reset.set(self.state_key, u0)
         tensordict_reset.set(self.transition_key, transition)
+        if self.env_terminated_key is not None:
+            tensordict_reset.set(self.env_terminated_key, torch.zeros((*batch, 1), dtype=torch.bool, device=device))
         return tensordict_reset
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
@@ -142,6 +149,9 @@ class RewardMachineTransform(Transform):
         """
         u_next, transition = self.compiled.step(u, labels)
         next_tensordict.set(self.state_key, u_next)
+        if self.env_terminated_key is not None:
+            flag = require(next_tensordict, self.terminated_key, owner or type(self).__name__)
+            next_tensordict.set(self.env_terminated_key, flag.clone())
         if write_transition:
             next_tensordict.set(self.transition_key, transition)
         if self._has_terminals:
@@ -173,6 +183,9 @@ class RewardMachineTransform(Transform):
         state, transition = self._specs(observation_spec.shape, observation_spec.device)
         observation_spec[self.state_key] = state
         observation_spec[self.transition_key] = transition
+        if self.env_terminated_key is not None:
+            shape = (*observation_spec.shape, 1)
+            observation_spec[self.env_terminated_key] = Categorical(2, shape=shape, dtype=torch.bool, device=observation_spec.device)
         return observation_spec
 
     def transform_input_spec(self, input_spec: Composite) -> Composite:

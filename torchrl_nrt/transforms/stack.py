@@ -51,7 +51,14 @@ from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms._common import require
 from torchrl_nrt.transforms._scalar import ScalarLabeler, ScalarStack, StackKeys
 from torchrl_nrt.transforms.conditions import Compare, Condition
-from torchrl_nrt.transforms.keys import RM_LABELS_KEY, RM_STATE_KEY, RM_STATE_ONEHOT_KEY, RM_TRANSITION_KEY, SHAPED_REWARD_KEY
+from torchrl_nrt.transforms.keys import (
+    ENV_TERMINATED_KEY,
+    RM_LABELS_KEY,
+    RM_STATE_KEY,
+    RM_STATE_ONEHOT_KEY,
+    RM_TRANSITION_KEY,
+    SHAPED_REWARD_KEY,
+)
 from torchrl_nrt.transforms.labeling import LabelFunction, LabelingTransform
 from torchrl_nrt.transforms.rm_observation import RewardMachineStateObservation
 from torchrl_nrt.transforms.rm_reward import RewardMachineReward
@@ -81,6 +88,9 @@ class RewardMachineStack(Compose):
             (float64), so it agrees with the tensor step's float32 to rounding (tested); what it
             saves per step is measured by ``benchmarks/bench_stack_overhead.py``, arm (h).
             ``False``: always the tensor step. :attr:`uses_scalar_path` tells which applies.
+        write_env_terminated: also write the env's own ``terminated`` (``env_terminated``), which
+            :class:`~torchrl_nrt.replay.CounterfactualReplayBuffer` needs; with ``write_labels``
+            the stored data then holds all a counterfactual step reads.
         labels_key, state_key, transition_key, onehot_key: the entries (module defaults).
         reward_key, out_key, add_env_reward, control_key, forward_key: see :class:`RewardMachineReward`.
     """
@@ -106,9 +116,13 @@ class RewardMachineStack(Compose):
         control_key: NestedKey = "reward_ctrl",
         forward_key: NestedKey = "reward_forward",
         scalar_path: bool = True,
+        write_env_terminated: bool = False,
     ) -> None:
         labeler = LabelingTransform(rm, conditions, fn=fn, in_keys=in_keys, out_key=labels_key)
-        tracker = RewardMachineTransform(rm, labels_key=labels_key, state_key=state_key, transition_key=transition_key)
+        tracker = RewardMachineTransform(
+            rm, labels_key=labels_key, state_key=state_key, transition_key=transition_key,
+            env_terminated_key=ENV_TERMINATED_KEY if write_env_terminated else None,
+        )  # fmt: skip
         parts: list[Any] = [labeler, tracker]
         rewarder = None
         if table is not None:
@@ -161,6 +175,7 @@ class RewardMachineStack(Compose):
             control=rewarder.control_key if rewarder is not None else None,
             forward=rewarder.forward_key if rewarder is not None else None,
             onehot=observer.out_keys[0] if observer is not None else None,
+            env_terminated=tracker.env_terminated_key,
         )
         return ScalarStack(compiled, table, ScalarLabeler(conditions), keys, observer.eye if observer is not None else None)
 
