@@ -6,7 +6,9 @@ edge-reward table (Eq. 7/9), SAC on ``reward + δ`` (Eq. 3) from a replay buffer
 evaluation of the success rate (the accepting RM state reached) and the true task return,
 checkpoints, a results file and a plot.
 
-``variant``: ``sac`` (sparse reward only) or ``sac-nrt-reward`` (the translated reward).
+``variant``: ``sac`` (sparse reward only), ``sac-nrt-reward`` (the translated reward), and the same
+two with counterfactual experiences (``sac-crm``, ``sac-nrt-crm``: actor and critic see the RM state,
+every sampled step is replayed from each RM state, :class:`torchrl_nrt.replay.CounterfactualReplayBuffer`).
 
 Run::
 
@@ -23,7 +25,6 @@ from pathlib import Path
 import torch
 import tqdm
 from plot_results import plot_runs
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SACLoss, SoftUpdate
 from utils_common import (
     Progress,
@@ -35,12 +36,13 @@ from utils_common import (
     make_collector,
     make_logger,
     make_run_dir,
+    replay_buffer,
     result_row,
     results_file,
     save_checkpoint,
     setup_torch,
 )
-from utils_dqn import uses_translation
+from utils_dqn import uses_crm, uses_translation
 from utils_ppo import (
     accepting_indices,
     evaluation,
@@ -87,7 +89,7 @@ def main(argv: list[str]) -> dict[str, float]:
         loss_module.set_keys(reward="shaped_reward")
     target_updater = SoftUpdate(loss_module, tau=cfg.loss.tau)
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer.size), batch_size=cfg.buffer.batch_size)
+    buffer = replay_buffer(cfg, target_machine(cfg)[0], table, crm=uses_crm(cfg.variant))  # *-crm: counterfactual rows
     state = {"loss": loss_module, "optim": optim}
     saved_buffer = buffer if cfg.checkpoint.buffer else None
 

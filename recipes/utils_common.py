@@ -16,8 +16,13 @@ import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDict
 from torchrl.collectors import Collector, MultiSyncCollector, RayWeightUpdater
-from torchrl.data import ReplayBuffer
+from torchrl.data import LazyTensorStorage, ReplayBuffer, TensorDictReplayBuffer
+from torchrl.envs import CatTensors
 from torchrl.record.loggers import get_logger
+
+from torchrl_nrt import RewardMachine
+from torchrl_nrt.replay import CounterfactualReplayBuffer, counterfactual_states
+from torchrl_nrt.rm.reward_table import RewardTable
 
 
 Config = DictConfig  # a recipe's configuration: attribute access (``cfg.env.name``), struct mode (no new keys)
@@ -298,6 +303,27 @@ class _LateRayWeightUpdater(RayWeightUpdater):
     def _sync_weights_with_worker(self, worker_id: int, server_weights: Any) -> None:
         # queued on the worker's actor before its next batch: Ray runs one caller's calls in order
         self.remote_collectors[worker_id].update_policy_weights_.remote(policy_weights=server_weights)
+
+
+def policy_observation() -> CatTensors:
+    """A network input that sees the RM state: the observation and the RM state one-hot, concatenated."""
+    return CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False)
+
+
+def replay_buffer(cfg: Config, rm: RewardMachine, table: RewardTable | None, *, crm: bool) -> TensorDictReplayBuffer:
+    """The off-policy recipes' replay buffer of ``buffer.size``; with ``crm`` a :class:`CounterfactualReplayBuffer`.
+
+    A counterfactual buffer draws ``buffer.batch_size // K`` stored steps and replays each from the
+    machine's ``K`` non-terminal states (rebuilding ``policy_observation``), so a gradient step sees
+    about ``buffer.batch_size`` rows with or without it.
+    """
+    storage = LazyTensorStorage(cfg.buffer.size)
+    if not crm:
+        return TensorDictReplayBuffer(storage=storage, batch_size=cfg.buffer.batch_size)
+    k = len(counterfactual_states(rm))
+    return CounterfactualReplayBuffer(
+        rm, table, storage=storage, batch_size=max(cfg.buffer.batch_size // k, 1), observation_transform=policy_observation()
+    )
 
 
 def results_file(run_dir: Path, resumed: bool) -> Path:

@@ -11,14 +11,13 @@ from typing import Any
 
 import torch
 from torch import nn
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import CatTensors, ExplorationType, RewardSum, TransformedEnv, set_exploration_type
+from torchrl.data import TensorDictReplayBuffer
+from torchrl.envs import ExplorationType, RewardSum, TransformedEnv, set_exploration_type
 from torchrl.modules import MLP, QValueActor
-from utils_common import Config
+from utils_common import Config, policy_observation, replay_buffer
 from utils_ppo import target_machine
 
 from torchrl_nrt.envs import make_stacked_env
-from torchrl_nrt.replay import CounterfactualReplayBuffer, counterfactual_states
 from torchrl_nrt.rm.reward_table import RewardTable
 
 DQN_VARIANTS = ("dqn", "dqn-nrt-reward", "dqn-crm", "dqn-nrt-crm")
@@ -31,7 +30,7 @@ def uses_translation(variant: str) -> bool:
 
 def uses_crm(variant: str) -> bool:
     """The ``*-crm`` variants replay every sampled step from each RM state (counterfactual experiences)."""
-    return variant.endswith("-crm")
+    return variant.endswith("-crm")  # the same rule for the SAC recipe's variants
 
 
 # ---------------------------------------------------------------------------------------- DQN on NChain
@@ -64,31 +63,15 @@ def make_nchain_env(cfg: Config, table: RewardTable | None, num_envs: int) -> Tr
     return env
 
 
-def policy_observation() -> CatTensors:
-    """The Q network's input with the RM state observed: the position one-hot and the RM state one-hot."""
-    return CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False)
-
-
 def make_replay_buffer(cfg: Config, table: RewardTable | None) -> TensorDictReplayBuffer:
-    """The replay buffer; for the ``*-crm`` variants a :class:`CounterfactualReplayBuffer`.
-
-    A counterfactual buffer draws ``buffer.batch_size // K`` stored steps and replays each from the
-    machine's ``K`` non-terminal states, so a gradient step sees about ``buffer.batch_size`` rows in
-    every variant.
+    """``utils_common.make_replay_buffer`` for the chain: the ``*-crm`` variants need the RM state observed.
 
     Raises:
         SystemExit: a ``*-crm`` variant without ``model.rm_observation`` (the Q network must see the RM state).
     """
-    storage = LazyTensorStorage(cfg.buffer.size)
-    if not uses_crm(cfg.variant):
-        return TensorDictReplayBuffer(storage=storage, batch_size=cfg.buffer.batch_size)
-    if not cfg.model.rm_observation:
+    if uses_crm(cfg.variant) and not cfg.model.rm_observation:
         raise SystemExit(f"variant={cfg.variant} needs model.rm_observation=true: the Q network must see the RM state")
-    rm = target_machine(cfg)[0]
-    k = len(counterfactual_states(rm))
-    return CounterfactualReplayBuffer(
-        rm, table, storage=storage, batch_size=max(cfg.buffer.batch_size // k, 1), observation_transform=policy_observation()
-    )
+    return replay_buffer(cfg, target_machine(cfg)[0], table, crm=uses_crm(cfg.variant))
 
 
 def make_qvalue_actor(cfg: Config, env: TransformedEnv) -> QValueActor:

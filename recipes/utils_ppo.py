@@ -14,7 +14,6 @@ from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.envs import (
-    CatTensors,
     DoubleToFloat,
     ExplorationType,
     ObservationNorm,
@@ -26,7 +25,7 @@ from torchrl.envs import (
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
-from utils_common import Config
+from utils_common import Config, policy_observation
 
 from torchrl_nrt.envs import load_source, make_env, make_stacked_env, paired_source, task_machine
 from torchrl_nrt.generation import load_generated
@@ -40,8 +39,8 @@ VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
 
 
 def uses_rm_observation(variant: str) -> bool:
-    """PPO-RM and PPO-NRT(RM+Reward) see the RM state."""
-    return variant in ("ppo-rm", "ppo-nrt-rm-reward")
+    """PPO-RM, PPO-NRT(RM+Reward) and the counterfactual (``*-crm``) variants see the RM state."""
+    return variant in ("ppo-rm", "ppo-nrt-rm-reward") or variant.endswith("-crm")
 
 
 def uses_translation(variant: str) -> bool:
@@ -127,14 +126,17 @@ def make_target_env(
     machine = {} if conditions is None else {"rm": rm, "conditions": conditions}
     # labels, RM state, "shaped_reward" = reward + δ (Eq. 3) and the one-hot state, in one transform
     options = env_options(cfg) | ({"num_envs": num_envs} if num_envs > 1 else {})
-    env = make_stacked_env(cfg.env.name, table, one_hot=one_hot, seed=seed, **machine, **options)
+    crm = cfg.variant.endswith("-crm")  # a counterfactual buffer re-steps stored data: labels and the env's terminated
+    env = make_stacked_env(
+        cfg.env.name, table, one_hot=one_hot, write_labels=crm, write_env_terminated=crm, seed=seed, **machine, **options
+    )
     env.append_transform(DoubleToFloat(in_keys=["observation"]))
     norm = ObservationNorm(in_keys=["observation"], standard_normal=True)
     env.append_transform(norm)
     if obs_stats is not None:
         norm.loc, norm.scale = obs_stats[0].clone(), obs_stats[1].clone()
     if one_hot:
-        env.append_transform(CatTensors(["observation", "rm_state_onehot"], "policy_observation", del_keys=False))
+        env.append_transform(policy_observation())
     env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
     env.append_transform(StepCounter())
     return env

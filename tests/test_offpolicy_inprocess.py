@@ -79,3 +79,19 @@ def test_dqn_nchain_with_counterfactual_experiences(recipes, tmp_path, variant):
     assert buffer.batch_size == 12  # 12 stored steps x 5 states = the 60 rows of a gradient step
     with pytest.raises(SystemExit, match="needs model.rm_observation=true"):
         make_replay_buffer(load_config(dqn_nchain.CONFIG, [*args, "model.rm_observation=false"], DQN_VARIANTS), None)
+
+
+def test_sac_with_counterfactual_experiences_sees_the_rm_state(recipes, tmp_path):
+    import sac_ant
+
+    args = [
+        "variant=sac-nrt-crm", "collector.total_frames=200", "collector.frames_per_batch=100",
+        "collector.init_random_frames=100", "eval.interval=200", "eval.episodes=1", "env.max_steps=40",
+        "buffer.batch_size=20", "loss.utd_ratio=0.02", "model.hidden=[16]", "logger.backend=csv",
+        f"logger.dir={tmp_path}", "env.name=SparseHopper",
+    ]  # fmt: skip
+    final = sac_ant.main(args)
+    assert 0.0 <= final["eval/success_rate"] <= 1.0
+    checkpoint = torch.load(tmp_path / "SparseHopper-sac-nrt-crm-s0" / "checkpoint.pt", weights_only=False)
+    first = next(v for k, v in checkpoint["loss"].items() if k.endswith("weight") and "actor" in k)
+    assert first.shape[-1] == 11 + 6  # Hopper's 11 observations and the machine's 6 states, one-hot

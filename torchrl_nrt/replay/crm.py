@@ -197,7 +197,8 @@ class CounterfactualReplayBuffer(TensorDictReplayBuffer):
         k = self.num_counterfactuals
         rows = data.batch_size[0]
         device = require(data, self.tracker.state_key, type(self).__name__).device
-        out = data.unsqueeze(1).expand(rows, k).clone().reshape(rows * k)
+        source_row = torch.arange(rows, device=device).repeat_interleave(k)
+        out = data[source_row]  # one gather per entry: row i repeated K times
         u = self.states.to(device).repeat(rows)
         out.set(self.tracker.state_key, u)
         nxt = out.get("next")
@@ -218,7 +219,7 @@ class CounterfactualReplayBuffer(TensorDictReplayBuffer):
         if self.observation_transform is not None:
             self.observation_transform(out)
             self.observation_transform(nxt)
-        out.set(SAMPLE_ROW_KEY, torch.arange(rows, device=device).repeat_interleave(k))
+        out.set(SAMPLE_ROW_KEY, source_row)
         return out
 
     def update_tensordict_priority(self, data: TensorDictBase) -> None:
