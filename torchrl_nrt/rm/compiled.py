@@ -11,7 +11,8 @@ Two representations, picked by the number of propositions ``P``:
   ``label_bits = sum_i labels[..., i] << i``. A step packs the labels with one matrix-vector product
   (on the CPU over the bool labels viewed as uint8 when ``P <= 8``, else int32; float32 on other
   devices: exact, since codes stay below ``2**max_table_bits``) and reads the next state and the
-  transition id from two flat ``[U * 2**P]`` tables at ``u * 2**P + label_bits`` (``torch.take``).
+  transition id, packed in one int64, from one flat ``[U * 2**P]`` table at ``u * 2**P + label_bits``
+  (one ``torch.take``, then a shift and a mask).
 * **clauses** (larger ``P``): every edge formula as a DNF; a clause fires when all its required
   literals hold; the first firing edge of the state wins. A step is a few broadcast ops and one
   matrix product; memory grows with the number of clauses, not with ``2**P``.
@@ -64,8 +65,8 @@ class CompiledRewardMachine(nn.Module):
         transition_source: ``[T]`` state index each transition leaves.
         terminal: ``[U]`` bool, terminal states.
         next_table: ``[U, 2**P]`` transition ids (table mode only).
-        flat_next, flat_transition: ``[U * 2**P]`` next state index and transition id at
-            ``u * 2**P + label_bits`` (table mode only).
+        flat_step: ``[U * 2**P]`` the next state index and the transition id at ``u * 2**P + label_bits``,
+            packed in one int64 as ``next << transition_bits | transition`` (table mode only).
         clause_pos, clause_neg: ``[C, P]`` bool literals of each clause (clause mode only).
         clause_to_edge: ``[C, E]`` float incidence matrix (clause mode only).
         edge_source: ``[E]`` state index each edge leaves (clause mode only).
@@ -101,8 +102,11 @@ class CompiledRewardMachine(nn.Module):
             table[sources[e], fires] = e
             taken[sources[e]] |= fires  # the earlier line wins
         self.register_buffer("next_table", table)
-        self.register_buffer("flat_transition", table.reshape(-1).clone())
-        self.register_buffer("flat_next", self.transition_target[self.flat_transition])
+        flat = table.reshape(-1)
+        #: bits of the transition id in a packed entry of ``flat_step``
+        self.transition_bits = max(int(self.num_edges + self.num_states - 1).bit_length(), 1)
+        self._transition_mask = (1 << self.transition_bits) - 1
+        self.register_buffer("flat_step", (self.transition_target[flat] << self.transition_bits) | flat)
 
     def _build_clauses(self, rm: RewardMachine, sources: list[int]) -> None:
         col = {name: i for i, name in enumerate(rm.propositions)}
@@ -151,7 +155,8 @@ class CompiledRewardMachine(nn.Module):
 
     def _table_step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         index = torch.add(self.label_bits(labels), u, alpha=2**self.num_props)  # int64, as u
-        return torch.take(self.flat_next, index), torch.take(self.flat_transition, index)
+        packed = torch.take(self.flat_step, index)
+        return packed >> self.transition_bits, packed & self._transition_mask
 
     def transition(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         """Transition ids taken from state indices ``u`` on ``labels`` (bool ``[*u.shape, P]``)."""
