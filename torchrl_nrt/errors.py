@@ -15,6 +15,12 @@ Examples:
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from tensordict import TensorDictBase
+    from tensordict.utils import NestedKey
+
 __all__ = [
     "FormulaSyntaxError",
     "LabelError",
@@ -26,6 +32,7 @@ __all__ = [
     "RewardMachineSyntaxError",
     "RewardTableError",
     "UnknownPropositionError",
+    "require_entry",
 ]
 
 
@@ -97,6 +104,23 @@ class MissingEntryError(NRTError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the whole message again
         return str(self.args[0])
+
+
+def require_entry(tensordict: TensorDictBase, key: NestedKey, owner: str, hint: str = "") -> Any:
+    """``tensordict[key]``, or a :class:`MissingEntryError` naming the key, its reader ``owner`` and what is there.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> require_entry(TensorDict({"a": 1}), "b", "MyTransform", "; write it first")
+        Traceback (most recent call last):
+        ...
+        torchrl_nrt.errors.MissingEntryError: MyTransform needs the entry 'b', which is missing; present: ['a']; write it first
+    """
+    value = tensordict.get(key, None)
+    if value is None:
+        keys = sorted(str(k) for k in tensordict.keys(include_nested=True, leaves_only=True))
+        raise MissingEntryError(f"{owner} needs the entry {key!r}, which is missing; present: {keys!r}{hint}")
+    return value
 
 
 class RewardTableError(NRTError):

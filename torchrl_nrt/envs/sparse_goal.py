@@ -25,8 +25,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
-from torchrl_nrt.errors import NRTError
-from torchrl_nrt.transforms._common import require
+from torchrl_nrt.errors import NRTError, require_entry
 
 __all__ = ["SparseGoalReward"]
 
@@ -72,16 +71,16 @@ class SparseGoalReward(Transform):
 
     def _step(self, tensordict: TensorDictBase | None, next_tensordict: TensorDictBase) -> TensorDictBase:
         name = type(self).__name__
-        reward = require(next_tensordict, self.reward_key, name)
-        reached = require(next_tensordict, self.position_key, name).reshape(reward.shape) > self.goal
+        reward = require_entry(next_tensordict, self.reward_key, name)
+        reached = require_entry(next_tensordict, self.position_key, name).reshape(reward.shape) > self.goal
         sparse = reached.to(reward.dtype) * self.goal_reward
         if self.control_key is not None:
-            sparse = sparse + require(next_tensordict, self.control_key, name).reshape(reward.shape).to(reward.dtype)
+            sparse = sparse + require_entry(next_tensordict, self.control_key, name).reshape(reward.shape).to(reward.dtype)
         if self.dense_key is not None:
             next_tensordict.set(self.dense_key, reward)
         next_tensordict.set(self.reward_key, sparse)
         for key in (self.terminated_key, self.done_key):
-            flag = require(next_tensordict, key, name)
+            flag = require_entry(next_tensordict, key, name)
             next_tensordict.set(key, flag | reached.reshape(flag.shape))
         return next_tensordict
 

@@ -53,10 +53,9 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import TensorDictReplayBuffer
 
-from torchrl_nrt.errors import NRTError
+from torchrl_nrt.errors import NRTError, require_entry
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.transforms._common import require
 from torchrl_nrt.transforms.keys import (
     ENV_TERMINATED_KEY,
     RM_LABELS_KEY,
@@ -196,15 +195,15 @@ class CounterfactualReplayBuffer(TensorDictReplayBuffer):
             data = data.reshape(-1)
         k = self.num_counterfactuals
         rows = data.batch_size[0]
-        device = require(data, self.tracker.state_key, type(self).__name__).device
+        device = require_entry(data, self.tracker.state_key, type(self).__name__).device
         source_row = torch.arange(rows, device=device).repeat_interleave(k)
         out = data[source_row]  # one gather per entry: row i repeated K times
         u = self.states.to(device).repeat(rows)
         out.set(self.tracker.state_key, u)
         nxt = out.get("next")
         owner = type(self).__name__
-        labels = require(nxt, self.tracker.labels_key, owner, "; store them (RewardMachineStack(write_labels=True))")
-        env_terminated = require(
+        labels = require_entry(nxt, self.tracker.labels_key, owner, "; store them (RewardMachineStack(write_labels=True))")
+        env_terminated = require_entry(
             nxt, self.env_terminated_key, owner, "; store it (RewardMachineStack(write_env_terminated=True))"
         )
         truncated = nxt.get("truncated", None)

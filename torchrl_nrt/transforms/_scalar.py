@@ -23,9 +23,9 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 
+from torchrl_nrt.errors import require_entry
 from torchrl_nrt.rm.compiled import CompiledRewardMachine, all_assignments
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.transforms._common import require
 from torchrl_nrt.transforms.conditions import _OPS, Compare, Condition, comparable_dtype, read_entry
 
 __all__ = ["ScalarLabeler", "ScalarStack", "StackKeys"]
@@ -72,7 +72,7 @@ class ScalarLabeler:
         for g, ((key, index), _) in enumerate(self._groups):
             x = next_tensordict.get(key, None)
             if x is None:
-                require(next_tensordict, key, "LabelingTransform")  # raises, naming the entry
+                require_entry(next_tensordict, key, "LabelingTransform")  # raises, naming the entry
             if index is not None:
                 x = x[..., index]
             if x.ndim > 1 or x.numel() != 1:
@@ -163,21 +163,21 @@ class ScalarStack:
         if k.transition is not None:
             next_tensordict.set(k.transition, torch.tensor(t))
         if k.env_terminated is not None:
-            next_tensordict.set(k.env_terminated, require(next_tensordict, k.terminated, k.owner).clone())
+            next_tensordict.set(k.env_terminated, require_entry(next_tensordict, k.terminated, k.owner).clone())
         if ended:
             for key in (k.terminated, k.done):
-                next_tensordict.set(key, torch.ones_like(require(next_tensordict, key, k.owner)))
+                next_tensordict.set(key, torch.ones_like(require_entry(next_tensordict, key, k.owner)))
         if k.reward is not None:
-            reward = require(next_tensordict, k.reward, k.owner)
+            reward = require_entry(next_tensordict, k.reward, k.owner)
             delta = self.constant[t]
             if k.control is not None and self.control[t]:
                 delta += self.control[t] * float(next_tensordict.get(k.control))
             if k.forward is not None and self.forward[t]:
                 delta += self.forward[t] * float(next_tensordict.get(k.forward))
-            if self.failure_penalty and not ended and bool(require(next_tensordict, k.terminated, k.owner)):
+            if self.failure_penalty and not ended and bool(require_entry(next_tensordict, k.terminated, k.owner)):
                 delta -= self.failure_penalty  # the env ended the episode outside the machine's terminal states
             if self.shaping[t]:
-                zero = self.zero_on_termination and (ended or bool(require(next_tensordict, k.terminated, k.owner)))
+                zero = self.zero_on_termination and (ended or bool(require_entry(next_tensordict, k.terminated, k.owner)))
                 after = 0.0 if zero else self.potentials[u_next]
                 delta += self.gamma * after - self.potentials[u]
             if not k.add_env_reward:

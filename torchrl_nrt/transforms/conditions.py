@@ -33,8 +33,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 
-from torchrl_nrt.errors import LabelError, NRTError
-from torchrl_nrt.transforms._common import require
+from torchrl_nrt.errors import LabelError, NRTError, require_entry
 
 __all__ = [
     "AllOf", "AnyOf", "Compare", "Condition", "NotOf",
@@ -62,7 +61,7 @@ def read_entry(tensordict: TensorDictBase, key: NestedKey, index: int | None) ->
         MissingEntryError: the entry is absent.
         LabelError: the entry does not reduce to the batch shape.
     """
-    x = require(tensordict, key, "Compare")
+    x = require_entry(tensordict, key, "Compare")
     if index is not None:
         x = x[..., index]
     batch = tensordict.batch_size

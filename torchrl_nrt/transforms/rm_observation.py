@@ -20,9 +20,8 @@ from tensordict.utils import NestedKey
 from torchrl.data import Bounded, Composite
 from torchrl.envs import Transform
 
-from torchrl_nrt.errors import NRTError
+from torchrl_nrt.errors import NRTError, require_entry
 from torchrl_nrt.rm.machine import RewardMachine
-from torchrl_nrt.transforms._common import require
 from torchrl_nrt.transforms.keys import RM_STATE_KEY, RM_STATE_ONEHOT_KEY
 
 __all__ = ["RewardMachineStateObservation"]
@@ -61,7 +60,7 @@ class RewardMachineStateObservation(Transform):
         self.register_buffer("eye", torch.eye(self.num_states, dtype=dtype))
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        u = require(next_tensordict, self.in_keys[0], type(self).__name__, "; put a RewardMachineTransform first")
+        u = require_entry(next_tensordict, self.in_keys[0], type(self).__name__, "; put a RewardMachineTransform first")
         return self.write(u, next_tensordict)
 
     def write(self, u: torch.Tensor, tensordict: TensorDictBase) -> TensorDictBase:

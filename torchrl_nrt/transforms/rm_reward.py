@@ -34,9 +34,8 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
-from torchrl_nrt.errors import MissingEntryError, RewardTableError
+from torchrl_nrt.errors import MissingEntryError, RewardTableError, require_entry
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.transforms._common import require
 from torchrl_nrt.transforms.keys import RM_STATE_KEY, RM_TRANSITION_KEY, SHAPED_REWARD_KEY
 
 __all__ = ["RewardMachineReward"]
@@ -91,9 +90,9 @@ class RewardMachineReward(Transform):
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         name = type(self).__name__
         hint = "; put a RewardMachineTransform before the RewardMachineReward"
-        u = require(tensordict, self.in_keys[1], name, hint)
-        u_next = require(next_tensordict, self.in_keys[1], name, hint)
-        transition = require(next_tensordict, self.in_keys[2], name, hint)
+        u = require_entry(tensordict, self.in_keys[1], name, hint)
+        u_next = require_entry(next_tensordict, self.in_keys[1], name, hint)
+        transition = require_entry(next_tensordict, self.in_keys[2], name, hint)
         return self.write_reward(u, u_next, transition, next_tensordict, owner=name)
 
     def write_reward(
@@ -107,10 +106,10 @@ class RewardMachineReward(Transform):
     ) -> TensorDictBase:
         """Writes ``out_key`` for the step ``u → u_next`` by ``transition`` (the env's terms read from ``next_tensordict``)."""
         name = owner or type(self).__name__
-        terminated = require(next_tensordict, self.terminated_key, name)
-        control = require(next_tensordict, self.control_key, name) if self.control_key is not None else None
-        forward = require(next_tensordict, self.forward_key, name) if self.forward_key is not None else None
-        reward = require(next_tensordict, self.reward_key, name)
+        terminated = require_entry(next_tensordict, self.terminated_key, name)
+        control = require_entry(next_tensordict, self.control_key, name) if self.control_key is not None else None
+        forward = require_entry(next_tensordict, self.forward_key, name) if self.forward_key is not None else None
+        reward = require_entry(next_tensordict, self.reward_key, name)
         delta = self.table.reward(u, u_next, transition, terminated, control, forward)
         delta = delta.reshape(reward.shape).to(reward.dtype)
         next_tensordict.set(self.out_key, reward + delta if self.add_env_reward else delta)

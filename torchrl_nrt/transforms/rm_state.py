@@ -34,9 +34,10 @@ from tensordict.utils import NestedKey
 from torchrl.data import Categorical, Composite
 from torchrl.envs import Transform
 
+from torchrl_nrt.errors import require_entry
 from torchrl_nrt.rm.compiled import DEFAULT_MAX_TABLE_BITS, CompiledRewardMachine
 from torchrl_nrt.rm.machine import RewardMachine
-from torchrl_nrt.transforms._common import require, reset_mask
+from torchrl_nrt.transforms._common import reset_mask
 from torchrl_nrt.transforms.keys import RM_LABELS_KEY, RM_STATE_KEY, RM_TRANSITION_KEY
 
 __all__ = ["RewardMachineTransform"]
@@ -100,7 +101,7 @@ class RewardMachineTransform(Transform):
 
     def _labels(self, tensordict: TensorDictBase) -> torch.Tensor:
         hint = "; put a LabelingTransform before the RewardMachineTransform"
-        return require(tensordict, self.labels_key, type(self).__name__, hint)
+        return require_entry(tensordict, self.labels_key, type(self).__name__, hint)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         batch = tensordict_reset.batch_size
@@ -124,7 +125,7 @@ class RewardMachineTransform(Transform):
         return tensordict_reset
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        u = require(tensordict, self.state_key, type(self).__name__, "; was the env reset?")
+        u = require_entry(tensordict, self.state_key, type(self).__name__, "; was the env reset?")
         self.write_step(u, self._labels(next_tensordict), next_tensordict)
         return next_tensordict
 
@@ -150,7 +151,7 @@ class RewardMachineTransform(Transform):
         u_next, transition = self.compiled.step(u, labels)
         next_tensordict.set(self.state_key, u_next)
         if self.env_terminated_key is not None:
-            flag = require(next_tensordict, self.terminated_key, owner or type(self).__name__)
+            flag = require_entry(next_tensordict, self.terminated_key, owner or type(self).__name__)
             next_tensordict.set(self.env_terminated_key, flag.clone())
         if write_transition:
             next_tensordict.set(self.transition_key, transition)
@@ -158,7 +159,7 @@ class RewardMachineTransform(Transform):
             ended = self.compiled.terminal[u_next]
             if ended.device.type != "cpu" or ended.any():  # on CPU the check costs less than the writes
                 for key in (self.terminated_key, self.done_key):
-                    flag = require(next_tensordict, key, owner or type(self).__name__)
+                    flag = require_entry(next_tensordict, key, owner or type(self).__name__)
                     next_tensordict.set(key, flag | ended.reshape(flag.shape))
         return u_next, transition
 

@@ -45,10 +45,9 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite
 from torchrl.envs import Compose
 
-from torchrl_nrt.errors import NRTError
+from torchrl_nrt.errors import NRTError, require_entry
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.transforms._common import require
 from torchrl_nrt.transforms._scalar import ScalarLabeler, ScalarStack, StackKeys
 from torchrl_nrt.transforms.conditions import Compare, Condition
 from torchrl_nrt.transforms.keys import (
@@ -217,7 +216,7 @@ class RewardMachineStack(Compose):
     def _fused_step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         fast = self._fast
         state_key = fast.keys.state if fast is not None else self.tracker.state_key
-        u = require(tensordict, state_key, type(self).__name__, "; was the env reset?")
+        u = require_entry(tensordict, state_key, type(self).__name__, "; was the env reset?")
         if fast is not None and u.ndim == 0 and u.is_cpu:
             return fast.step(int(u), next_tensordict)
         tracker, owner = self.tracker, type(self).__name__
