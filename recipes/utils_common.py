@@ -21,7 +21,7 @@ from torchrl.envs import CatTensors
 from torchrl.record.loggers import get_logger
 
 from torchrl_nrt import RewardMachine
-from torchrl_nrt.replay import CounterfactualReplayBuffer, counterfactual_states
+from torchrl_nrt.replay import CounterfactualReplayBuffer
 from torchrl_nrt.rm.reward_table import RewardTable
 
 
@@ -313,16 +313,16 @@ def policy_observation() -> CatTensors:
 def replay_buffer(cfg: Config, rm: RewardMachine, table: RewardTable | None, *, crm: bool) -> TensorDictReplayBuffer:
     """The off-policy recipes' replay buffer of ``buffer.size``; with ``crm`` a :class:`CounterfactualReplayBuffer`.
 
-    A counterfactual buffer draws ``buffer.batch_size // K`` stored steps and replays each from the
-    machine's ``K`` non-terminal states (rebuilding ``policy_observation``), so a gradient step sees
-    about ``buffer.batch_size`` rows with or without it.
+    A counterfactual buffer draws ``buffer.batch_size`` stored steps, as the plain one does, and
+    replays each from the machine's ``K`` non-terminal states (rebuilding ``policy_observation``): a
+    gradient step sees ``K × buffer.batch_size`` rows (why stored steps and not rows out:
+    docs/results/README.md, counterfactual experiences on NChain-9).
     """
     storage = LazyTensorStorage(cfg.buffer.size)
     if not crm:
         return TensorDictReplayBuffer(storage=storage, batch_size=cfg.buffer.batch_size)
-    k = len(counterfactual_states(rm))
     return CounterfactualReplayBuffer(
-        rm, table, storage=storage, batch_size=max(cfg.buffer.batch_size // k, 1), observation_transform=policy_observation()
+        rm, table, storage=storage, batch_size=cfg.buffer.batch_size, observation_transform=policy_observation()
     )
 
 

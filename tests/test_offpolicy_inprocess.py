@@ -76,7 +76,7 @@ def test_dqn_nchain_with_counterfactual_experiences(recipes, tmp_path, variant):
     assert 0.0 <= final["eval/success_rate"] <= 1.0
     buffer = make_replay_buffer(load_config(dqn_nchain.CONFIG, args, DQN_VARIANTS), None)
     assert isinstance(buffer, CounterfactualReplayBuffer) and buffer.num_counterfactuals == 5  # NChain-9: 5 inner states
-    assert buffer.batch_size == 12  # 12 stored steps x 5 states = the 60 rows of a gradient step
+    assert buffer.batch_size == 60  # stored steps, as the plain buffer draws; x 5 states = 300 rows per gradient step
     with pytest.raises(SystemExit, match="needs model.rm_observation=true"):
         make_replay_buffer(load_config(dqn_nchain.CONFIG, [*args, "model.rm_observation=false"], DQN_VARIANTS), None)
 
