@@ -79,3 +79,18 @@ def test_registering_a_name_twice_is_an_error():
 
     with pytest.raises(NRTError, match="env name 'NChain-5' is registered twice"):
         register(EnvSpec("NChain-5", env_spec("NChain-5").builder, "nchain.rm"))
+
+
+def test_another_machine_goes_in_as_rm_and_conditions_in_both_builders():
+    from torchrl_nrt import RewardMachine
+
+    rm = RewardMachine.from_text("0\n[1]\n(0, 1, 'far', ConstantRewardFunction(1))")
+    conditions = {"far": {"key": "position", "op": ">=", "value": 3}}
+    separate = make_env("NChain-5", rm=rm, conditions=conditions)
+    fused = make_stacked_env("NChain-5", RewardTable.from_machine(rm), rm=rm, conditions=conditions)
+    for env in (separate, fused):
+        torch.manual_seed(0)
+        data = env.rollout(30, lambda td: td.set("action", torch.zeros((), dtype=torch.int64)), break_when_any_done=True)
+        assert data["next", "rm_state"][-1].item() == 1 and data["next", "position"][-1].item() >= 3
+    with pytest.raises(NRTError, match=r"make_env\('NChain-5'\): give both rm and conditions or neither"):
+        make_env("NChain-5", rm=rm)

@@ -169,22 +169,41 @@ def build(name: str, **options: Any) -> Built:
     return builder(**options)
 
 
-def make_env(name: str, *, rm_transforms: bool = True, step_on_reset: bool = False, **options: Any) -> EnvBase:
+def make_env(
+    name: str,
+    *,
+    rm: RewardMachine | None = None,
+    conditions: Mapping[str, Any] | None = None,
+    rm_transforms: bool = True,
+    step_on_reset: bool = False,
+    **options: Any,
+) -> EnvBase:
     """The TorchRL env ``name`` with its labeler and RM state tracking attached.
+
+    Another machine than the shipped one is given as ``rm`` with its labeler ``conditions`` — the
+    one way to swap a machine, here and in :func:`make_stacked_env` (a file:
+    ``RewardMachine.from_file``; a folder of ``nrt generate``:
+    ``rm, conditions = torchrl_nrt.generation.load_generated(folder)``).
 
     Args:
         name: one of :func:`list_envs`.
+        rm: a machine replacing the shipped one (with ``conditions``).
+        conditions: the labeler conditions of ``rm`` (with ``rm``).
         rm_transforms: attach the labeler and the RM state transform (``False``: the bare task).
         step_on_reset: passed to :class:`~torchrl_nrt.transforms.RewardMachineTransform`.
         **options: the env's own options (see each builder's docstring).
 
     Raises:
-        NRTError: an unknown name or option.
+        NRTError: an unknown name or option, or only one of ``rm`` and ``conditions``.
     """
+    if (rm is None) != (conditions is None):
+        raise NRTError(f"make_env({name!r}): give both rm and conditions or neither")
     built = build(name, **options)
     if not rm_transforms:
         return built.env
-    return attach_machine(built.env, built.rm, built.conditions, step_on_reset=step_on_reset)
+    if rm is None or conditions is None:
+        rm, conditions = built.rm, built.conditions
+    return attach_machine(built.env, rm, conditions, step_on_reset=step_on_reset)
 
 
 def attach_machine(
@@ -231,8 +250,7 @@ def make_stacked_env(
     Args:
         name: one of :func:`list_envs`.
         table: the RM reward table (``None``: no RM reward stage).
-        rm: a machine replacing the shipped one (with ``conditions``), e.g. one written by
-            ``nrt generate``.
+        rm: a machine replacing the shipped one (with ``conditions``; see :func:`make_env`).
         conditions: the labeler conditions of ``rm`` (with ``rm``).
         one_hot: also write the one-hot RM state (``"rm_state_onehot"``).
         write_labels, write_env_terminated: also write the labels and the env's own ``terminated``

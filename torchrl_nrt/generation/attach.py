@@ -37,6 +37,9 @@ def make_env_generated(
 ) -> TransformedEnv:
     """The env ``name`` of :func:`~torchrl_nrt.envs.make_env` with the machine generated in ``folder``.
 
+    Shorthand for ``make_env(name, rm=rm, conditions=conditions)`` with ``rm, conditions =
+    load_generated(folder)``.
+
     Args:
         name: a :func:`~torchrl_nrt.envs.list_envs` name (its task transforms, such as the sparse goal
             reward, are kept; its shipped machine is not used).
@@ -50,4 +53,4 @@ def make_env_generated(
     from torchrl_nrt.envs import make_env
 
     rm, conditions = load_generated(folder)
-    return attach_machine(make_env(name, rm_transforms=False, **options), rm, conditions, step_on_reset=step_on_reset)
+    return make_env(name, rm=rm, conditions=conditions, step_on_reset=step_on_reset, **options)
