@@ -43,8 +43,8 @@ from utils_common import (
     save_checkpoint,
     setup_torch,
 )
-from utils_dqn import DQN_VARIANTS, evaluate_batched, make_nchain_env, make_qvalue_actor, make_replay_buffer, uses_translation
-from utils_ppo import accepting_indices, maybe_translate, target_machine, train_metrics
+from utils_dqn import DQN_VARIANTS, evaluate_batched, make_nchain_env, make_qvalue_actor, make_replay_buffer
+from utils_ppo import accepting_indices, maybe_translate, target_machine, train_metrics, uses_translation
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 

@@ -42,7 +42,6 @@ from utils_common import (
     save_checkpoint,
     setup_torch,
 )
-from utils_dqn import uses_crm, uses_translation
 from utils_ppo import (
     accepting_indices,
     evaluation,
@@ -51,6 +50,8 @@ from utils_ppo import (
     observation_stats,
     target_machine,
     train_metrics,
+    uses_crm,
+    uses_translation,
 )
 from utils_sac import SAC_VARIANTS, make_sac_models
 

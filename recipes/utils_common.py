@@ -95,7 +95,7 @@ def _same_kind(old: Any, new: Any) -> bool:
     """Whether ``new`` may replace ``old``: same kind, a whole number for a number, or null on either side."""
     if old is None or new is None:
         return True
-    if isinstance(old, float) and not isinstance(old, bool) and isinstance(new, int) and not isinstance(new, bool):
+    if isinstance(old, float) and isinstance(new, int) and not isinstance(new, bool):  # bool is an int, never a float
         return True
     return _kind(old) == _kind(new)
 

@@ -1,6 +1,6 @@
 """Builders for the off-policy recipes: config, the NChain env, the Q network, evaluation, logging, checkpoints.
 
-``dqn_nchain.py`` reads top to bottom and calls these (``sac_ant.py`` uses ``uses_translation``).
+``dqn_nchain.py`` reads top to bottom and calls these.
 The reward translation, the target machine and the per-batch metrics come from ``utils_ppo.py``,
 the config, logger, results rows and checkpoints from ``utils_common.py``.
 """
@@ -15,22 +15,12 @@ from torchrl.data import TensorDictReplayBuffer
 from torchrl.envs import ExplorationType, RewardSum, TransformedEnv, set_exploration_type
 from torchrl.modules import MLP, QValueActor
 from utils_common import Config, policy_observation, replay_buffer
-from utils_ppo import target_machine
+from utils_ppo import target_machine, uses_crm
 
 from torchrl_nrt.envs import make_stacked_env
 from torchrl_nrt.rm.reward_table import RewardTable
 
 DQN_VARIANTS = ("dqn", "dqn-nrt-reward", "dqn-crm", "dqn-nrt-crm")
-
-
-def uses_translation(variant: str) -> bool:
-    """The ``*-nrt-reward`` and ``*-nrt-crm`` variants train on the translated reward."""
-    return "-nrt-" in variant
-
-
-def uses_crm(variant: str) -> bool:
-    """The ``*-crm`` variants replay every sampled step from each RM state (counterfactual experiences)."""
-    return variant.endswith("-crm")  # the same rule for the SAC recipe's variants
 
 
 # ---------------------------------------------------------------------------------------- DQN on NChain

@@ -31,29 +31,33 @@ from torchrl_nrt.envs import load_source, make_env, make_stacked_env, paired_sou
 from torchrl_nrt.generation import load_generated
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
-from torchrl_nrt.translation import match
+from torchrl_nrt.translation import match, translate
 from torchrl_nrt.translation.artifact import SourceArtifact
-from torchrl_nrt.translation import translate
 
 VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
 
 
+def uses_crm(variant: str) -> bool:
+    """The ``*-crm`` variants (DQN, SAC) replay every sampled step from each RM state (counterfactual experiences)."""
+    return variant.endswith("-crm")
+
+
 def uses_rm_observation(variant: str) -> bool:
     """PPO-RM, PPO-NRT(RM+Reward) and the counterfactual (``*-crm``) variants see the RM state."""
-    return variant in ("ppo-rm", "ppo-nrt-rm-reward") or variant.endswith("-crm")
+    return variant in ("ppo-rm", "ppo-nrt-rm-reward") or uses_crm(variant)
 
 
 def uses_translation(variant: str) -> bool:
-    """PPO-NRT(Reward) and PPO-NRT(RM+Reward) train on the translated reward."""
-    return variant in ("ppo-nrt-reward", "ppo-nrt-rm-reward")
+    """The ``*-nrt-*`` variants of every recipe (PPO-NRT(Reward), PPO-NRT(RM+Reward), DQN/SAC-NRT and -NRT-CRM)
+    train on the translated reward."""
+    return "-nrt-" in variant
 
 
 def target_machine(cfg: Config) -> tuple[RewardMachine, dict[str, Any] | None]:
     """The target's machine and labeler conditions: generated (``env.machine_dir``) or shipped (``None``)."""
     if cfg.env.machine_dir:
         return load_generated(cfg.env.machine_dir)
-    checkpoints = cfg.env.get("checkpoints")  # the sparse MuJoCo tasks: their count sets the machine
-    return task_machine(cfg.env.name, **({} if checkpoints is None else {"checkpoints": tuple(checkpoints)})), None
+    return task_machine(cfg.env.name, **checkpoint_options(cfg)), None
 
 
 def translated_table(cfg: Config) -> tuple[RewardTable, dict[str, Any]]:
@@ -100,11 +104,16 @@ def maybe_translate(cfg: Config, used: bool) -> RewardTable | None:
     return table
 
 
+def checkpoint_options(cfg: Config) -> dict[str, Any]:
+    """``{"checkpoints": (...)}`` when the config sets the sparse MuJoCo checkpoints (their count sets the machine), else ``{}``."""
+    checkpoints = cfg.env.get("checkpoints")  # the chain and Sign configs have no such key
+    return {} if checkpoints is None else {"checkpoints": tuple(checkpoints)}
+
+
 def env_options(cfg: Config) -> dict[str, Any]:
     """The target env's options from the config."""
     options: dict[str, Any] = {"max_steps": cfg.env.max_steps, "control_penalty": cfg.env.control_penalty}
-    if cfg.env.checkpoints is not None:
-        options["checkpoints"] = tuple(cfg.env.checkpoints)
+    options.update(checkpoint_options(cfg))
     if cfg.env.goal is not None:
         options["goal"] = cfg.env.goal
     return options
@@ -126,7 +135,7 @@ def make_target_env(
     machine = {} if conditions is None else {"rm": rm, "conditions": conditions}
     # labels, RM state, "shaped_reward" = reward + δ (Eq. 3) and the one-hot state, in one transform
     options = env_options(cfg) | ({"num_envs": num_envs} if num_envs > 1 else {})
-    crm = cfg.variant.endswith("-crm")  # a counterfactual buffer re-steps stored data: labels and the env's terminated
+    crm = uses_crm(cfg.variant)  # a counterfactual buffer re-steps stored data: labels and the env's terminated
     env = make_stacked_env(
         cfg.env.name, table, one_hot=one_hot, write_labels=crm, write_env_terminated=crm, seed=seed, **machine, **options
     )

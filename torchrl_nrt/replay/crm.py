@@ -70,9 +70,6 @@ from torchrl_nrt.transforms.rm_state import RewardMachineTransform
 
 __all__ = ["CounterfactualReplayBuffer", "counterfactual_states"]
 
-#: the sub-key under which a counterfactual row records the position of its stored row in the sample
-SAMPLE_ROW_KEY = ("crm", "row")
-
 
 def counterfactual_states(rm: RewardMachine, which: Literal["non_terminal", "reachable"] = "non_terminal") -> list[int]:
     """State indices a stored step is replayed from: every non-terminal state, or those reachable from the initial one.
@@ -196,8 +193,7 @@ class CounterfactualReplayBuffer(TensorDictReplayBuffer):
         k = self.num_counterfactuals
         rows = data.batch_size[0]
         device = require_entry(data, self.tracker.state_key, type(self).__name__).device
-        source_row = torch.arange(rows, device=device).repeat_interleave(k)
-        out = data[source_row]  # one gather per entry: row i repeated K times
+        out = data[torch.arange(rows, device=device).repeat_interleave(k)]  # one gather per entry: row i repeated K times
         u = self.states.to(device).repeat(rows)
         out.set(self.tracker.state_key, u)
         nxt = out.get("next")
@@ -218,7 +214,6 @@ class CounterfactualReplayBuffer(TensorDictReplayBuffer):
         if self.observation_transform is not None:
             self.observation_transform(out)
             self.observation_transform(nxt)
-        out.set(SAMPLE_ROW_KEY, source_row)
         return out
 
     def update_tensordict_priority(self, data: TensorDictBase) -> None:
