@@ -180,6 +180,19 @@ def test_any_number_of_checkpoints_gives_a_chain_of_that_length():
     assert task_machine("SparseAnt") == task_machine("SparseAnt", checkpoints=(1, 2, 3, 4)) == load_rm("SparseAnt")
 
 
+@pytest.mark.parametrize("points", [None, (1.0, 2.0, 3.0, 4.0), (1.0, 2.0)])
+def test_the_goal_edge_pays_goal_reward_for_every_checkpoint_count(points):
+    from torchrl_nrt.envs.mujoco import checkpoint_machine
+
+    rm = checkpoint_machine("SparseAnt", points, goal_reward=7.5)
+    goal_edges = [e for e in rm.edges if e.target in rm.terminal_states]
+    assert len(goal_edges) == 1 and goal_edges[0].reward.value == 7.5
+    assert all(e.reward.value != 1000.0 for e in rm.edges if hasattr(e.reward, "value"))
+    env = make_env("SparseAnt", checkpoints=points, goal_reward=7.5, seed=0)
+    assert env.transform[-1].rm == rm  # the env's machine pays what its sparse reward pays
+    env.close()
+
+
 def test_a_denser_target_machine_pays_every_checkpoint():
     from torchrl_nrt.envs import load_source, task_machine
     from torchrl_nrt.translation import match, translate

@@ -104,10 +104,10 @@ def checkpoint_conditions(checkpoints: Sequence[float], goal: float) -> dict[str
 def checkpoint_machine(name: str, checkpoints: Sequence[float] | None = None, goal_reward: float = 1000.0) -> RewardMachine:
     """The machine of sparse task ``name`` with ``checkpoints`` (``None``: the task's defaults).
 
-    Four checkpoints give the shipped A.3 machine (``load_rm(name)``). Any other count gives the same
-    chain with that many checkpoints: state ``i`` moves to ``i + 1`` when ``x`` passes checkpoint
-    ``i + 1`` (control cost on every edge), the last inner state ends in the terminal state on the
-    goal, paying ``goal_reward``. The one home of the machine for the env and for translation.
+    A chain: state ``i`` moves to ``i + 1`` when ``x`` passes checkpoint ``i + 1`` (control cost on
+    every edge), the last inner state ends in the terminal state on the goal, paying ``goal_reward``.
+    Four checkpoints and the default ``goal_reward`` give the shipped A.3 machine
+    (``load_rm(name)``). The one home of the machine for the env and for translation.
 
     Examples:
         >>> rm = checkpoint_machine("SparseAnt", [0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4])
@@ -115,11 +115,11 @@ def checkpoint_machine(name: str, checkpoints: Sequence[float] | None = None, go
         (10, (9,), ('a', 'c1'), (9,))
         >>> checkpoint_machine("SparseAnt") == load_rm("SparseAnt")
         True
+        >>> checkpoint_machine("SparseAnt", goal_reward=1.0).edges[-1].reward
+        ConstantReward(value=1.0)
     """
-    n = len(DEFAULTS[name][1] if checkpoints is None else checkpoints)
-    if n == 4:
-        return load_rm(name)
-    names = checkpoint_propositions(n)
+    names = checkpoint_propositions(len(DEFAULTS[name][1] if checkpoints is None else checkpoints))
+    n = len(names) - 1
     lines = ["0  # initial state", f"[{n + 1}]  # terminal state: the goal"]
     for i, p in enumerate(names):
         reward = f"ConstantRewardFunction({float(goal_reward)!r})" if p == "a" else "RewardControl()"
