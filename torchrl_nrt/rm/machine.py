@@ -388,7 +388,10 @@ class RewardMachine:
     def compile(
         self, device: torch.device | str | None = None, *, max_table_bits: int = DEFAULT_MAX_TABLE_BITS
     ) -> CompiledRewardMachine:
-        """The machine's tensor tables on ``device`` (cached per device)."""
+        """The machine's tensor tables on ``device``, cached per device: the one copy every transform uses.
+
+        The returned module is shared; ask for another device rather than moving it with ``.to``.
+        """
         device = torch.device(device if device is not None else "cpu")
         key = (device, max_table_bits)
         if key not in self._compiled:

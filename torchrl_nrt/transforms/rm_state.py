@@ -2,8 +2,9 @@
 
 The RM state lives in the tensordict (declared in the observation and state specs, the
 ``StepCounter`` pattern), so the transform works outside and inside ``SerialEnv``/``ParallelEnv``
-workers, with partial resets, in any collector and replay buffer. The transform itself holds only
-the compiled machine's tables, as registered buffers.
+workers, with partial resets, in any collector and replay buffer. The transform holds no tensors:
+it steps with the machine's tables on the data's device, from the machine's own cache
+(:meth:`RewardMachine.compile <torchrl_nrt.rm.RewardMachine.compile>`).
 
 At reset every env being reset starts in the initial state (``step_on_reset=True`` instead takes
 the transition on the labels of s0). At step the transform reads ``u`` from the root tensordict and
@@ -77,12 +78,21 @@ class RewardMachineTransform(Transform):
     ) -> None:
         super().__init__(in_keys=[labels_key], out_keys=[state_key, transition_key])
         self.rm = rm
-        self.compiled = CompiledRewardMachine(rm, max_table_bits=max_table_bits)
+        self.max_table_bits = max_table_bits
         self.step_on_reset = step_on_reset
         self.terminated_key = terminated_key
         self.done_key = done_key
         self.env_terminated_key = env_terminated_key
         self._has_terminals = bool(rm.terminal_states)
+
+    @property
+    def compiled(self) -> CompiledRewardMachine:
+        """The machine's tensor tables on the CPU (``rm.compile``, the machine's own per-device cache)."""
+        return self.compiled_on(torch.device("cpu"))
+
+    def compiled_on(self, device: torch.device) -> CompiledRewardMachine:
+        """The machine's tensor tables on ``device``, from ``rm.compile`` (one copy per machine and device)."""
+        return self.rm.compile(device, max_table_bits=self.max_table_bits)
 
     @property
     def labels_key(self) -> NestedKey:
@@ -105,11 +115,11 @@ class RewardMachineTransform(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         batch = tensordict_reset.batch_size
-        device = tensordict_reset.device or self.compiled.terminal.device
+        device = tensordict_reset.device or torch.device("cpu")
         u0 = torch.full(batch, self.rm.initial_index, dtype=torch.int64, device=device)
-        transition = u0 + self.compiled.num_edges
+        transition = u0 + len(self.rm.edges)
         if self.step_on_reset:
-            u0, transition = self.compiled.step(u0, self._labels(tensordict_reset))
+            u0, transition = self.compiled_on(device).step(u0, self._labels(tensordict_reset))
         reset = reset_mask(tensordict, batch, device)
         prev_u = tensordict.get(self.state_key, None) if tensordict is not None else None
         prev_t = tensordict.get(self.transition_key, None) if tensordict is not None else None
@@ -148,7 +158,8 @@ class RewardMachineTransform(Transform):
         Returns:
             ``(next state indices, transition ids)``.
         """
-        u_next, transition = self.compiled.step(u, labels)
+        compiled = self.compiled_on(u.device)
+        u_next, transition = compiled.step(u, labels)
         next_tensordict.set(self.state_key, u_next)
         if self.env_terminated_key is not None:
             flag = require_entry(next_tensordict, self.terminated_key, owner or type(self).__name__)
@@ -156,7 +167,7 @@ class RewardMachineTransform(Transform):
         if write_transition:
             next_tensordict.set(self.transition_key, transition)
         if self._has_terminals:
-            ended = self.compiled.terminal[u_next]
+            ended = compiled.terminal[u_next]
             if ended.device.type != "cpu" or ended.any():  # on CPU the check costs less than the writes
                 for key in (self.terminated_key, self.done_key):
                     flag = require_entry(next_tensordict, key, owner or type(self).__name__)
