@@ -110,6 +110,25 @@ def test_fused_single_env_equals_the_compose(seed, terminal_potential, written):
     torch.testing.assert_close(got["rm_state"], expected["rm_state"])
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_scalar_path_reward_is_the_tables_bit_for_bit_without_env_terms(seed):
+    rm, props, table = machine_and_table(seed, "zero" if seed % 2 else "keep")
+    coefficients = table.coefficients.clone()
+    coefficients[:, 1:] = 0.0  # no control or forward terms: the reward is the table's constants alone
+    shaping = torch.ones_like(table.shaping)  # every transition shaped: staying pays (γ - 1)·φ(u) != 0
+    table = RewardTable(
+        coefficients, shaping, table.potentials, table.gamma, table.terminal_potential,
+        table.failure_penalty, table.terminal,
+    )
+    gen = torch.Generator().manual_seed(seed)
+    labels = torch.rand(300, len(props), generator=gen) < 0.3
+    scheduled = torch.rand(300, generator=gen) < 0.04
+    (scalar,) = rollout_both(rm, props, table, labels, scheduled, [])[1:]
+    (tensor,) = rollout_both(rm, props, table, labels, scheduled, [], scalar=False)[1:]
+    assert torch.equal(scalar["next", "shaped_reward"], tensor["next", "shaped_reward"])
+    assert int(scalar["next", "done"].sum()) > 5 and scalar["next", "shaped_reward"].abs().sum() > 0
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_fused_batched_and_tensor_path_equal_the_compose_with_partial_resets(seed):
     rm, props, table = machine_and_table(seed, "zero" if seed % 2 else "keep")

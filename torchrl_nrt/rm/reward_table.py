@@ -264,6 +264,26 @@ class RewardTable(nn.Module):
             shaped = self.shaping_weight[transition] * shaped
         return out + shaped
 
+    def step_constants(self, source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """``[T, 2]``: :meth:`reward` of each transition with the env's terms at 0, for a step that does
+        not (column 0) or does (column 1) end the episode.
+
+        A transition fixes the state it leaves (``source[t]``) and enters (``target[t]``), so this is the
+        whole reward but ``control_coef·control + forward_coef·forward``: the single-env path of the
+        stack reads it from here instead of computing the formula again.
+
+        Examples:
+            >>> from torchrl_nrt import RewardMachine
+            >>> rm = RewardMachine.from_text("0\\n[1]\\n(0, 1, 'a', ConstantRewardFunction(1))")
+            >>> table = RewardTable.potential_shaping(rm, [0.0, 5.0], gamma=0.9, keep_machine_rewards=True)
+            >>> table.step_constants(torch.tensor([0, 0, 1]), torch.tensor([1, 0, 1])).tolist()  # edge, stay in 0, stay in 1
+            [[5.5, 1.0], [0.0, 0.0], [-0.5, -5.0]]
+        """
+        t = torch.arange(self.num_transitions, device=self.constant_coef.device).unsqueeze(-1).expand(-1, 2)
+        terminated = torch.tensor([False, True], device=t.device).expand_as(t)
+        source, target = source.to(t.device), target.to(t.device)
+        return self.reward(source[t], target[t], t, terminated)
+
     def to_json(self, rm: RewardMachine | None = None) -> dict[str, object]:
         """The table as a JSON object (with the machine's text when given)."""
         out: dict[str, object] = {

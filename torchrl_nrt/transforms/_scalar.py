@@ -4,9 +4,11 @@ With one env on the CPU (``GymEnv`` and friends, batch size ``[]``) every tensor
 stack's step costs its dispatch (a few µs) for one number. :class:`ScalarStack` holds the same
 tables as Python lists and reads the label entries as Python numbers, so one step is one entry
 read per labelled quantity, a few list lookups and float operations, and one write per entry.
-The next state, transition and labels are those of the tensor path; the reward is summed in
-Python floats (float64) where the tensor path sums float32 tensors, so the two agree to float32
-rounding (tested on random machines and label streams). The stack uses the tensor path for every
+The next state, transition and labels are those of the tensor path. The reward is the table's
+own (:meth:`RewardTable.step_constants <torchrl_nrt.rm.RewardTable.step_constants>`, computed once
+per transition and episode end by :meth:`RewardTable.reward <torchrl_nrt.rm.RewardTable.reward>`)
+plus the env's control and forward terms added in Python floats, so the two paths agree exactly
+without those terms and to float32 rounding with them (tested on random machines and label streams). The stack uses the tensor path for every
 other batch shape and device, and when the labels come from a label function.
 
 Hand-written rather than ``torch.compile``: a compiled graph's call overhead is of the size of the
@@ -135,22 +137,18 @@ class ScalarStack:
         self.label_rows = list(all_assignments(compiled.num_props).unbind(0)) if keys.labels is not None else []
         self.onehot = list(onehot.unbind(0)) if onehot is not None else []
         if table is not None:
-            self.constant: list[float] = table.constant_coef.tolist()
+            # the table's reward of each transition with the env's terms at 0, by episode end; then the terms
+            self.constants: list[list[float]] = table.step_constants(compiled.transition_source, compiled.transition_target).tolist()
             self.control: list[float] = table.control_coef.tolist()
             self.forward: list[float] = table.forward_coef.tolist()
-            self.shaping: list[bool] = table.shaping.tolist()
-            self.potentials: list[float] = table.potentials.tolist()
-            self.gamma = table.gamma
-            self.zero_on_termination = table.terminal_potential == "zero"
-            self.failure_penalty = table.failure_penalty
 
     def step(self, u: int, next_tensordict: TensorDictBase) -> TensorDictBase:
         """Writes the step from state index ``u`` into ``next_tensordict`` (see the stack's ``_step``).
 
-        Reads ``terminated`` only when the transition's shaping zeroes the potential on termination
-        or the table pays a failure penalty, and the env's reward terms only when the transition's
-        coefficient is not 0 (their presence is checked on the specs by
-        :class:`~torchrl_nrt.transforms.RewardMachineReward`).
+        The reward is :meth:`RewardTable.step_constants <torchrl_nrt.rm.RewardTable.step_constants>`
+        of the transition plus the env's terms; ``terminated`` is read only when the two columns
+        differ, and the env's terms only when the transition's coefficient is not 0 (their presence is
+        checked on the specs by :class:`~torchrl_nrt.transforms.RewardMachineReward`).
         """
         k = self.keys
         bits = self.labeler.bits(next_tensordict)
@@ -169,17 +167,12 @@ class ScalarStack:
                 next_tensordict.set(key, torch.ones_like(require_entry(next_tensordict, key, k.owner)))
         if k.reward is not None:
             reward = require_entry(next_tensordict, k.reward, k.owner)
-            delta = self.constant[t]
+            going_on, ending = self.constants[t]
+            delta = ending if ending != going_on and bool(require_entry(next_tensordict, k.terminated, k.owner)) else going_on
             if k.control is not None and self.control[t]:
                 delta += self.control[t] * float(next_tensordict.get(k.control))
             if k.forward is not None and self.forward[t]:
                 delta += self.forward[t] * float(next_tensordict.get(k.forward))
-            if self.failure_penalty and not ended and bool(require_entry(next_tensordict, k.terminated, k.owner)):
-                delta -= self.failure_penalty  # the env ended the episode outside the machine's terminal states
-            if self.shaping[t]:
-                zero = self.zero_on_termination and (ended or bool(require_entry(next_tensordict, k.terminated, k.owner)))
-                after = 0.0 if zero else self.potentials[u_next]
-                delta += self.gamma * after - self.potentials[u]
             if not k.add_env_reward:
                 value = torch.full_like(reward, delta)
             else:

@@ -83,9 +83,9 @@ class RewardMachineStack(Compose):
             stored data with :meth:`RewardMachineReward.forward`).
         scalar_path: step one env (batch size ``[]``) on the CPU through the Python path of
             ``transforms/_scalar.py`` when it applies (plain comparisons, a table-mode machine):
-            the same machine step and labels as the tensor step, the reward summed in Python floats
-            (float64), so it agrees with the tensor step's float32 to rounding (tested); what it
-            saves per step is measured by ``benchmarks/bench_stack_overhead.py``, arm (h).
+            the same machine step, labels and reward table as the tensor step (the table's
+            :meth:`~torchrl_nrt.rm.RewardTable.step_constants`; the env's control and forward terms
+            added in Python floats, equal to float32 rounding; tested); what it saves per step is measured by ``benchmarks/bench_stack_overhead.py``, arm (h).
             ``False``: always the tensor step. :attr:`uses_scalar_path` tells which applies.
         write_env_terminated: also write the env's own ``terminated`` (``env_terminated``), which
             :class:`~torchrl_nrt.replay.CounterfactualReplayBuffer` needs; with ``write_labels``
