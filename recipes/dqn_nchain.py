@@ -24,23 +24,16 @@ from pathlib import Path
 
 import torch
 import tqdm
-from plot_results import plot_runs
 from tensordict.nn import TensorDictSequential
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from utils_common import (
-    Progress,
-    append_result,
+    RunRecord,
     evaluate_checkpoint,
-    load_checkpoint,
     load_config,
-    log_metrics,
     make_collector,
-    make_logger,
     make_run_dir,
-    result_row,
-    results_file,
-    save_checkpoint,
+    resume,
     setup_torch,
 )
 from utils_dqn import DQN_VARIANTS, evaluate_batched, make_nchain_env, make_qvalue_actor, make_replay_buffer
@@ -86,10 +79,7 @@ def main(argv: list[str]) -> dict[str, float]:
     state = {"loss": loss_module, "optim": optim, "exploration": greedy}
     saved_buffer = buffer if cfg.checkpoint.buffer else None
 
-    frames = 0
-    if cfg.checkpoint.resume:
-        frames, restored = load_checkpoint(cfg.checkpoint.resume, state, saved_buffer)
-        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames (buffer {'restored' if restored else 'empty'})")
+    frames = resume(cfg, state, saved_buffer)
     evaluate = functools.partial(evaluate_batched, eval_env, actor, cfg.env.max_steps, accepting)
     if cfg.eval.only:
         return evaluate_checkpoint(cfg, run_dir, frames, evaluate)
@@ -101,10 +91,7 @@ def main(argv: list[str]) -> dict[str, float]:
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
         init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,  # a resume refills with its policy
     )  # fmt: skip
-    logger = make_logger(cfg, run_dir, exp_name)
-    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
-    curve = run_dir / "learning_curve.png"
-    progress = Progress(cfg.collector.total_frames, frames, {"results": results, "curve": curve, "checkpoint": run_dir / "checkpoint.pt"})
+    run = RunRecord(cfg, run_dir, exp_name, frames, state, saved_buffer)  # logger, results file, checkpoints, curve
     warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
     updates = 0
     next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
@@ -131,30 +118,22 @@ def main(argv: list[str]) -> dict[str, float]:
         collector.update_policy_weights_()
 
         metrics.update({"train/updates": updates, "train/epsilon": float(greedy.eps), "rm/coverage": float(visited.float().mean())})
-        metrics.update({"time/fps": progress.fps(frames), "time/elapsed": progress.elapsed()})
+        metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluate())
-            append_result(results, result_row(cfg, frames, metrics))
+            run.evaluated(frames, metrics, echo=False)
             next_eval += cfg.eval.interval
         if frames >= next_ckpt:
-            save_checkpoint(run_dir, state, frames, saved_buffer)
+            run.checkpoint(frames)
             next_ckpt += cfg.checkpoint.every
-        log_metrics(logger, metrics, frames)
+        run.log(metrics, frames)
         bar.update(data.numel())
         bar.set_postfix(success=metrics.get("eval/success_rate", "-"), eps=round(float(greedy.eps), 3), refresh=False)
     bar.close()
     collector.shutdown()
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, curve
-    final = evaluate()
-    append_result(results, result_row(cfg, frames, final))
-    log_metrics(logger, final, frames)
-    save_checkpoint(run_dir, state, frames, saved_buffer)
-    plot_runs([results], curve, title=exp_name)
-    print(progress.line(frames, final))
-    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.3f} after {frames} frames")
-    print(f"results: {results}; curve: {curve}")
-    return final
+    return run.finish(frames, evaluate())
 
 
 if __name__ == "__main__":

@@ -22,21 +22,14 @@ from pathlib import Path
 
 import torch
 import tqdm
-from plot_results import plot_runs
 from utils_common import (
-    Progress,
-    append_result,
+    RunRecord,
     compile_enabled,
     evaluate_checkpoint,
-    load_checkpoint,
     load_config,
-    log_metrics,
     make_collector,
-    make_logger,
     make_run_dir,
-    result_row,
-    results_file,
-    save_checkpoint,
+    resume,
     setup_torch,
 )
 from utils_ppo import (
@@ -81,10 +74,8 @@ def main(argv: list[str]) -> dict[str, float]:
     compiled = compile_enabled(cfg)
     update = make_update(loss_module, optim, cfg.optim.max_grad_norm, compile=compiled)
 
-    frames = 0
-    if cfg.checkpoint.resume:
-        frames, _ = load_checkpoint(cfg.checkpoint.resume, {"loss": loss_module, "optim": optim})
-        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames")
+    state = {"loss": loss_module, "optim": optim}
+    frames = resume(cfg, state)
     if cfg.eval.only:
         return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, actor, accepting))
 
@@ -95,10 +86,7 @@ def main(argv: list[str]) -> dict[str, float]:
         cfg, make_train_env, train_env, actor, compile_policy=compiled,
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
     )  # fmt: skip
-    logger = make_logger(cfg, run_dir, exp_name)
-    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
-    curve = run_dir / "learning_curve.png"
-    progress = Progress(cfg.collector.total_frames, frames, {"results": results, "curve": curve, "checkpoint": run_dir / "checkpoint.pt"})
+    run = RunRecord(cfg, run_dir, exp_name, frames, state)  # logger, results file, checkpoints, curve
     mini_batches = cfg.collector.frames_per_batch // cfg.loss.mini_batch_size
     total_updates = cfg.collector.total_frames // cfg.collector.frames_per_batch * cfg.loss.ppo_epochs * mini_batches
     updates = frames // cfg.collector.frames_per_batch * cfg.loss.ppo_epochs * mini_batches  # a resumed run goes on
@@ -118,30 +106,22 @@ def main(argv: list[str]) -> dict[str, float]:
 
         metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_")})
         metrics.update({"train/lr": optim.param_groups[0]["lr"], "rm/coverage": float(visited.float().mean())})
-        metrics.update({"time/fps": progress.fps(frames), "time/elapsed": progress.elapsed()})
+        metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluation(cfg, eval_env, actor, accepting))
-            append_result(results, result_row(cfg, frames, metrics))
-            tqdm.tqdm.write(progress.line(frames, metrics))
+            run.evaluated(frames, metrics)
             next_eval = (frames // cfg.eval.interval + 1) * cfg.eval.interval
         if frames >= next_ckpt:
-            save_checkpoint(run_dir, {"loss": loss_module, "optim": optim}, frames)
+            run.checkpoint(frames)
             next_ckpt += cfg.checkpoint.every
-        log_metrics(logger, metrics, frames)
+        run.log(metrics, frames)
         bar.update(data.numel())
         bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"))
     bar.close()
     collector.shutdown()
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, curve
-    final = evaluation(cfg, eval_env, actor, accepting)
-    append_result(results, result_row(cfg, frames, final))
-    save_checkpoint(run_dir, {"loss": loss_module, "optim": optim}, frames)
-    plot_runs([results], curve, title=exp_name)
-    print(progress.line(frames, final))
-    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.1f} after {frames} frames")
-    print(f"results: {results}; curve: {curve}")
-    return final
+    return run.finish(frames, evaluation(cfg, eval_env, actor, accepting))
 
 
 if __name__ == "__main__":

@@ -24,22 +24,15 @@ from pathlib import Path
 
 import torch
 import tqdm
-from plot_results import plot_runs
 from torchrl.objectives import SACLoss, SoftUpdate
 from utils_common import (
-    Progress,
-    append_result,
+    RunRecord,
     evaluate_checkpoint,
-    load_checkpoint,
     load_config,
-    log_metrics,
     make_collector,
-    make_logger,
     make_run_dir,
     replay_buffer,
-    result_row,
-    results_file,
-    save_checkpoint,
+    resume,
     setup_torch,
 )
 from utils_ppo import (
@@ -94,10 +87,7 @@ def main(argv: list[str]) -> dict[str, float]:
     state = {"loss": loss_module, "optim": optim}
     saved_buffer = buffer if cfg.checkpoint.buffer else None
 
-    frames = 0
-    if cfg.checkpoint.resume:
-        frames, restored = load_checkpoint(cfg.checkpoint.resume, state, saved_buffer)
-        print(f"resumed from {cfg.checkpoint.resume} at {frames} frames (buffer {'restored' if restored else 'empty'})")
+    frames = resume(cfg, state, saved_buffer)
     if cfg.eval.only:
         return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, actor, accepting))
 
@@ -108,10 +98,7 @@ def main(argv: list[str]) -> dict[str, float]:
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
         init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,  # a resume refills with its policy
     )  # fmt: skip
-    logger = make_logger(cfg, run_dir, exp_name)
-    results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
-    curve = run_dir / "learning_curve.png"
-    progress = Progress(cfg.collector.total_frames, frames, {"results": results, "curve": curve, "checkpoint": run_dir / "checkpoint.pt"})
+    run = RunRecord(cfg, run_dir, exp_name, frames, state, saved_buffer)  # logger, results file, checkpoints, curve
     warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
     updates = 0
     next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
@@ -140,31 +127,22 @@ def main(argv: list[str]) -> dict[str, float]:
         collector.update_policy_weights_()
 
         metrics.update({"train/updates": updates, "rm/coverage": float(visited.float().mean())})
-        metrics.update({"time/fps": progress.fps(frames), "time/elapsed": progress.elapsed()})
+        metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluation(cfg, eval_env, actor, accepting))
-            append_result(results, result_row(cfg, frames, metrics))
-            tqdm.tqdm.write(progress.line(frames, metrics))
+            run.evaluated(frames, metrics)
             next_eval += cfg.eval.interval
         if frames >= next_ckpt:
-            save_checkpoint(run_dir, state, frames, saved_buffer)
+            run.checkpoint(frames)
             next_ckpt += cfg.checkpoint.every
-        log_metrics(logger, metrics, frames)
+        run.log(metrics, frames)
         bar.update(data.numel())
         bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"))
     bar.close()
     collector.shutdown()
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, curve
-    final = evaluation(cfg, eval_env, actor, accepting)
-    append_result(results, result_row(cfg, frames, final))
-    log_metrics(logger, final, frames)
-    save_checkpoint(run_dir, state, frames, saved_buffer)
-    plot_runs([results], curve, title=exp_name)
-    print(progress.line(frames, final))
-    print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.1f} after {frames} frames")
-    print(f"results: {results}; curve: {curve}")
-    return final
+    return run.finish(frames, evaluation(cfg, eval_env, actor, accepting))
 
 
 if __name__ == "__main__":

@@ -12,8 +12,10 @@ from pathlib import Path
 from typing import Any
 
 import torch
+import tqdm
 import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
+from plot_results import plot_runs
 from tensordict import TensorDict
 from torchrl.collectors import Collector, MultiSyncCollector, RayWeightUpdater
 from torchrl.data import LazyTensorStorage, ReplayBuffer, TensorDictReplayBuffer
@@ -23,7 +25,6 @@ from torchrl.record.loggers import get_logger
 from torchrl_nrt import RewardMachine
 from torchrl_nrt.replay import CounterfactualReplayBuffer
 from torchrl_nrt.rm.reward_table import RewardTable
-
 
 Config = DictConfig  # a recipe's configuration: attribute access (``cfg.env.name``), struct mode (no new keys)
 
@@ -148,6 +149,66 @@ class Progress:
             if key in metrics:
                 parts.append(f"{name} {metrics[key]:.2f}")
         return ", ".join(parts)
+
+
+class RunRecord:
+    """What a training run writes: results rows, logged metrics, checkpoints, the curve and its last lines.
+
+    Created once the models exist (after :func:`resume`); the recipe's loop calls :meth:`evaluated`,
+    :meth:`log` and :meth:`checkpoint`, and :meth:`finish` after the final evaluation.
+
+    Args:
+        cfg: the recipe's configuration.
+        run_dir, exp_name: from :func:`make_run_dir`.
+        frames: frames already done (a resumed run appends to its results file).
+        state: the modules saved in a checkpoint (loss, optimiser, exploration).
+        buffer: the replay buffer, saved with the checkpoints (``None``: not saved).
+    """
+
+    def __init__(
+        self, cfg: Config, run_dir: Path, exp_name: str, frames: int, state: dict[str, Any], buffer: ReplayBuffer | None = None
+    ) -> None:
+        self.cfg, self.run_dir, self.exp_name, self.state, self.buffer = cfg, run_dir, exp_name, state, buffer
+        self.logger = make_logger(cfg, run_dir, exp_name)
+        self.results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
+        self.curve = run_dir / "learning_curve.png"
+        files = {"results": self.results, "curve": self.curve, "checkpoint": run_dir / "checkpoint.pt"}
+        self.progress = Progress(cfg.collector.total_frames, frames, files)
+
+    def evaluated(self, frames: int, metrics: dict[str, float], *, echo: bool = True) -> None:
+        """Appends the results row of an evaluation in ``metrics`` (and prints the progress line)."""
+        append_result(self.results, result_row(self.cfg, frames, metrics))
+        if echo:
+            tqdm.tqdm.write(self.progress.line(frames, metrics))
+
+    def log(self, metrics: dict[str, float], frames: int) -> None:
+        """Every metric to the logger (none configured: nothing)."""
+        log_metrics(self.logger, metrics, frames)
+
+    def checkpoint(self, frames: int) -> Path:
+        """Saves ``state`` (and the buffer) to ``run_dir/checkpoint.pt``."""
+        return save_checkpoint(self.run_dir, self.state, frames, self.buffer)
+
+    def finish(self, frames: int, final: dict[str, float]) -> dict[str, float]:
+        """The final evaluation's row, log entries and checkpoint, the curve, and what to read where."""
+        append_result(self.results, result_row(self.cfg, frames, final))
+        self.log(final, frames)
+        self.checkpoint(frames)
+        plot_runs([self.results], self.curve, title=self.exp_name)
+        print(self.progress.line(frames, final))
+        print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.4g} after {frames} frames")
+        print(f"results: {self.results}; curve: {self.curve}")
+        return final
+
+
+def resume(cfg: Config, state: dict[str, Any], buffer: ReplayBuffer | None = None) -> int:
+    """Restores ``state`` (and ``buffer``) from ``checkpoint.resume`` if set; the frames done (0 for a fresh run)."""
+    if not cfg.checkpoint.resume:
+        return 0
+    frames, restored = load_checkpoint(cfg.checkpoint.resume, state, buffer)
+    held = f" (buffer {'restored' if restored else 'empty'})" if buffer is not None else ""
+    print(f"resumed from {cfg.checkpoint.resume} at {frames} frames{held}")
+    return frames
 
 
 def append_result(path: Path, row: dict[str, Any]) -> None:
