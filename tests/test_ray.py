@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import sys
 from pathlib import Path
 
 import pytest
@@ -19,14 +18,14 @@ pytestmark = [
 ]
 
 RECIPES = Path(__file__).resolve().parent.parent / "recipes"
-sys.path.insert(0, str(RECIPES))
-
-from utils_common import load_config, make_collector  # noqa: E402
-from utils_ppo import VARIANTS, make_models, make_target_env, observation_stats, translated_table  # noqa: E402
 
 
-def test_ray_collector_runs_the_rm_stack_in_two_workers_and_takes_new_weights():
+def test_ray_collector_runs_the_rm_stack_in_two_workers_and_takes_new_weights(monkeypatch):
     import ray
+
+    monkeypatch.syspath_prepend(str(RECIPES))  # the recipes' modules, for this test only
+    from utils_common import load_config, make_collector
+    from utils_ppo import VARIANTS, make_models, make_target_env, observation_stats, translated_table
 
     overrides = ["env.name=SparseHalfCheetah", "collector.backend=ray", "collector.num_workers=2", "env.max_steps=50"]
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", overrides, VARIANTS)

@@ -234,7 +234,7 @@ def test_summarize_results_reports_first_success_and_later_drops(tmp_path):
     assert missing.returncode != 0 and "no rows for task 'Nope'" in missing.stderr
 
 
-def test_plot_scalars_summarises_csv_logs(tmp_path):
+def test_plot_scalars_summarises_csv_logs(tmp_path, monkeypatch):
     """The last-quarter mean and the smoothing are computed from the CSV logger's files; a missing scalar is named."""
     for name, values in {"run-a": [0.0] * 6 + [1.0, 0.5], "run-b": [0.2] * 4}.items():
         scalars = tmp_path / name / name / "scalars" / "train"
@@ -250,7 +250,7 @@ def test_plot_scalars_summarises_csv_logs(tmp_path):
     missing = subprocess.run([*args[:3], "--scalar", "eval/nope"], capture_output=True, text=True, timeout=120)
     assert missing.returncode != 0 and "has no scalar 'eval/nope'" in missing.stderr
 
-    sys.path.insert(0, str(RECIPES))
+    monkeypatch.syspath_prepend(str(RECIPES))  # undone after the test
     from plot_scalars import last_quarter_mean, smooth
 
     assert smooth([0.0, 1.0, 2.0, 3.0], 2) == [0.0, 0.5, 1.5, 2.5]

@@ -7,6 +7,8 @@ from typing import Any
 import torch
 from torchrl.data import Categorical, Composite
 
+__all__ = ["done_spec"]
+
 
 def done_spec(shape: torch.Size, device: Any) -> Composite:
     """``done``, ``terminated`` and ``truncated`` flags of shape ``[*shape, 1]``."""

@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 
+__all__ = ["reset_mask"]
+
 
 def reset_mask(tensordict: TensorDictBase | None, batch_shape: torch.Size, device: torch.device | None) -> torch.Tensor:
     """The per-env reset mask of shape ``batch_shape`` (all True when no ``"_reset"`` entry is given)."""
