@@ -11,7 +11,7 @@ compile: true                # torch.compile the loss's forward and backward, an
 env:
   name: SparseAnt            # SparseAnt | SparseHalfCheetah | SparseHopper | SparseCheetahDMC
   max_steps: 1000            # episode limit (truncation)
-  num_envs: 8                # copies of the task stepped together in one process (frames_per_batch / num_envs steps each)
+  num_envs: 8                # copies of the task stepped together (frames_per_batch / num_envs steps each), in all: split over collector.num_workers
   control_penalty: true      # add the control cost to the sparse reward every step
   checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7); else increasing
                              # x positions, e.g. [2,4,6,8] for the paper's A.3 spacing; another count than
@@ -23,7 +23,7 @@ env:
 collector:
   frames_per_batch: 2048     # frames per PPO iteration
   total_frames: 1000000      # training frames
-  num_workers: 1             # >1: a MultiSyncCollector with one env per worker process
+  num_workers: 1             # >1: a MultiSyncCollector of that many processes, env.num_envs copies split over them
   backend: local             # local: Collector / MultiSyncCollector | ray: TorchRL's RayCollector, num_workers remote
                              # collectors with the transforms inside (pip install torchrl-nrt[ray])
   ray_address: null          # ray: an existing cluster's address; null starts a local one of num_workers CPUs

@@ -25,6 +25,7 @@ import tqdm
 from utils_common import (
     RunRecord,
     compile_enabled,
+    copies_per_worker,
     evaluate_checkpoint,
     load_config,
     make_collector,
@@ -81,7 +82,7 @@ def main(argv: list[str]) -> dict[str, float]:
 
     # ---------------------------------------------------------------- collector, logger, schedule
     remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
-    make_train_env = functools.partial(make_target_env, cfg, table, stats, cfg.seed, num_envs=cfg.env.num_envs)
+    make_train_env = functools.partial(make_target_env, cfg, table, stats, cfg.seed, num_envs=copies_per_worker(cfg))
     collector = make_collector(
         cfg, make_train_env, train_env, actor, compile_policy=compiled,
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,

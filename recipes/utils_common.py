@@ -21,6 +21,7 @@ from torchrl.collectors import Collector, MultiSyncCollector, RayWeightUpdater
 from torchrl.data import LazyTensorStorage, ReplayBuffer, TensorDictReplayBuffer
 from torchrl.envs import CatTensors
 from torchrl.record.loggers import get_logger
+from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from torchrl_nrt import RewardMachine
 from torchrl_nrt.replay import CounterfactualReplayBuffer
@@ -302,13 +303,36 @@ def load_checkpoint(path: str | Path, modules: dict[str, Any], buffer: ReplayBuf
     return state["frames"], restored
 
 
+class WorkerCollector(MultiSyncCollector):
+    """TorchRL's ``MultiSyncCollector`` whose ``shutdown`` also stops its policy weight-sync scheme.
+
+    TorchRL 0.14.1 stops the scheme only from its ``__del__``, which puts a message on a
+    multiprocessing queue during garbage collection and can hang the process there; this
+    collector hands the scheme in through the public ``weight_sync_schemes`` argument and stops
+    it with the workers (docs/torchrl_api.md).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.policy_scheme = SharedMemWeightSyncScheme()
+        super().__init__(*args, weight_sync_schemes={"policy": self.policy_scheme}, **kwargs)
+
+    def shutdown(self, *args: Any, **kwargs: Any) -> None:
+        """Stops the workers, then the weight-sync scheme."""
+        try:
+            super().shutdown(*args, **kwargs)
+        finally:
+            self.policy_scheme.shutdown()
+
+
 def make_collector(
     cfg: Config, make_env: Any, env: Any, policy: Any, *, compile_policy: bool = False, **kwargs: Any
 ) -> Any:
     """The collector of ``collector.backend``.
 
     ``local``: a ``Collector`` on ``env``, or a ``MultiSyncCollector`` of ``collector.num_workers``
-    envs from ``make_env``; ``compile_policy`` runs the policy through ``torch.compile`` there. ``ray``: TorchRL's ``RayCollector`` with ``num_workers`` remote
+    envs from ``make_env``, seeded ``seed``, ``seed + 1``, ... by TorchRL's ``set_seed`` (one seed
+    per env copy, so no two workers replay the same resets); ``compile_policy`` runs the policy
+    through ``torch.compile`` there. ``ray``: TorchRL's ``RayCollector`` with ``num_workers`` remote
     collectors, each building its env (transforms included) from ``make_env``; batches are
     ``[num_workers, frames_per_batch / num_workers]``.
     """
@@ -319,8 +343,24 @@ def make_collector(
     if compile_policy:
         kwargs["compile_policy"] = True
     if cfg.collector.num_workers > 1:
-        return MultiSyncCollector([make_env] * cfg.collector.num_workers, policy, **kwargs)
+        collector = WorkerCollector([make_env] * cfg.collector.num_workers, policy, **kwargs)
+        collector.set_seed(cfg.seed)
+        return collector
     return Collector(env, policy, auto_register_policy_transforms=False, **kwargs)
+
+
+def copies_per_worker(cfg: Config) -> int:
+    """``env.num_envs`` split over ``collector.num_workers`` processes: the copies each worker steps.
+
+    Raises:
+        SystemExit: naming both keys, when the copies do not split evenly.
+    """
+    workers = max(cfg.collector.num_workers, 1)
+    if cfg.env.num_envs % workers:
+        raise SystemExit(
+            f"env.num_envs={cfg.env.num_envs} copies do not split over collector.num_workers={workers} workers"
+        )
+    return cfg.env.num_envs // workers
 
 
 def make_ray_collector(cfg: Config, make_env: Any, policy: Any, **kwargs: Any) -> Any:

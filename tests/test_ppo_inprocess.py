@@ -67,3 +67,29 @@ def test_compile_falls_back_without_a_compiler(recipes, monkeypatch, capsys):
     assert compile_enabled(cfg) is False
     assert "torch.compile needs a C++ compiler on PATH" in capsys.readouterr().out
     assert compile_enabled(load_config(RECIPES / "config_ppo_ant.yaml", ["compile=false"], VARIANTS)) is False
+
+
+def test_worker_processes_split_the_copies_and_replay_distinct_resets(recipes):
+    """collector.num_workers=2 with 4 copies in all: 2 per worker, and no two copies start from the same state."""
+    import functools
+
+    from utils_common import copies_per_worker, load_config, make_collector
+    from utils_ppo import VARIANTS, make_models, make_target_env
+
+    overrides = ["env.name=SparseHalfCheetah", "env.max_steps=50", "env.num_envs=4", "collector.num_workers=2"]
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", overrides, VARIANTS)
+    stats = (torch.zeros(17), torch.ones(17))
+    make = functools.partial(make_target_env, cfg, None, stats, cfg.seed, num_envs=copies_per_worker(cfg))
+    env = make()
+    assert env.batch_size == (2,)
+    actor, _ = make_models(cfg, env)
+    collector = make_collector(cfg, make, env, actor, frames_per_batch=64, total_frames=64)
+    try:
+        data = next(iter(collector))
+    finally:
+        collector.shutdown()
+    assert data.shape[:2] == (2, 2) and data.numel() == 64  # [workers, copies per worker, steps]
+    first = data["observation"][..., 0, :].reshape(4, -1)  # each copy's first observation
+    assert len({tuple(row.tolist()) for row in first}) == 4
+    with pytest.raises(SystemExit, match=r"env.num_envs=3 copies do not split over collector.num_workers=2 workers"):
+        copies_per_worker(load_config(RECIPES / "config_ppo_ant.yaml", ["env.num_envs=3", "collector.num_workers=2"], VARIANTS))
