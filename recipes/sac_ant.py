@@ -82,7 +82,7 @@ def main(argv: list[str]) -> dict[str, float]:
     if table is not None:  # train on the translated reward; "reward" stays the task's for logging
         loss_module.set_keys(reward="shaped_reward")
     target_updater = SoftUpdate(loss_module, tau=cfg.loss.tau)
-    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr)
+    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, fused=True)
     buffer = replay_buffer(cfg, target_machine(cfg)[0], table, crm=uses_crm(cfg.variant))  # *-crm: counterfactual rows
     state = {"loss": loss_module, "optim": optim}
     saved_buffer = buffer if cfg.checkpoint.buffer else None
