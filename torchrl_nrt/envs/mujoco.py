@@ -44,7 +44,7 @@ from torchrl.envs import CatTensors, EnvBase, GymEnv, GymWrapper, ParallelEnv, S
 from torchrl.envs.libs.dm_control import DMControlEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 
-from torchrl_nrt.envs.registry import Built, EnvSpec, load_rm
+from torchrl_nrt.envs.registry import Built, EnvSpec
 from torchrl_nrt.envs.sparse_goal import SparseGoalReward
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.machine import RewardMachine
@@ -113,6 +113,7 @@ def checkpoint_machine(name: str, checkpoints: Sequence[float] | None = None, go
         >>> rm = checkpoint_machine("SparseAnt", [0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4])
         >>> len(rm.states), rm.terminal_states, rm.propositions[:2], rm.accepting_states
         (10, (9,), ('a', 'c1'), (9,))
+        >>> from torchrl_nrt.envs import load_rm
         >>> checkpoint_machine("SparseAnt") == load_rm("SparseAnt")
         True
         >>> checkpoint_machine("SparseAnt", goal_reward=1.0).edges[-1].reward
