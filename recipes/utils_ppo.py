@@ -14,6 +14,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.envs import (
+    ClipTransform,
     DoubleToFloat,
     ExplorationType,
     ObservationNorm,
@@ -35,6 +36,7 @@ from torchrl_nrt.translation import match, translate
 from torchrl_nrt.translation.artifact import SourceArtifact
 
 VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
+OBS_CLIP = 10.0  # the standardised observation is clipped to +-OBS_CLIP (as SB3's VecNormalize and CleanRL do)
 
 
 def uses_crm(variant: str) -> bool:
@@ -128,6 +130,8 @@ def make_target_env(
 ) -> TransformedEnv:
     """The target env with the variant's transforms: the fused RM stack, normalised observation, RM observation.
 
+    The observation is standardised with ``obs_stats`` and clipped to ``[-OBS_CLIP, OBS_CLIP]``.
+
     ``num_envs`` > 1 steps that many copies in one process (batch size ``[num_envs]``).
     """
     rm, conditions = target_machine(cfg)  # conditions: None for the shipped machine, else `nrt generate`'s
@@ -144,6 +148,7 @@ def make_target_env(
     env.append_transform(norm)
     if obs_stats is not None:
         norm.loc, norm.scale = obs_stats[0].clone(), obs_stats[1].clone()
+    env.append_transform(ClipTransform(in_keys=["observation"], low=-OBS_CLIP, high=OBS_CLIP))
     if one_hot:
         env.append_transform(policy_observation())
     env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
@@ -152,12 +157,18 @@ def make_target_env(
 
 
 def observation_stats(cfg: Config, seed: int, steps: int = 1000) -> tuple[torch.Tensor, torch.Tensor]:
-    """Mean and std of the observation under random actions, for a fixed normalisation shared by all envs."""
+    """Mean and scale of the observation under random actions, for a fixed normalisation shared by all envs.
+
+    The scale is the sample's standard deviation; an entry constant in the sample (std below
+    ``1e-6``, e.g. a contact force that never fired) keeps scale 1, so that a later non-zero value
+    is not divided by a vanishing std.
+    """
     env = make_env(cfg.env.name, seed=seed, rm_transforms=False, **env_options(cfg))
     env.append_transform(DoubleToFloat(in_keys=["observation"]))
     obs = env.rollout(steps, break_when_any_done=False)["next", "observation"]
     env.close()
-    return obs.mean(0), obs.std(0).clamp_min(1e-4)
+    std = obs.std(0)
+    return obs.mean(0), torch.where(std < 1e-6, torch.ones_like(std), std)
 
 
 def policy_key(cfg: Config) -> str:

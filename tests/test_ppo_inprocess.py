@@ -35,6 +35,26 @@ def test_batched_evaluation_scores_each_copy_as_its_single_env(recipes):
     assert set(evaluate(batched, actor, 4, accepting, max_steps=60)) == set(together)
 
 
+def test_observation_normalisation_keeps_unseen_entries_unscaled_and_clips(recipes):
+    """An entry constant under random actions keeps scale 1; the networks' input stays within +-OBS_CLIP."""
+    from utils_common import load_config
+    from utils_ppo import OBS_CLIP, VARIANTS, make_target_env, observation_stats
+
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.max_steps=100"], VARIANTS)
+    torch.manual_seed(1)
+    loc, scale = observation_stats(cfg, 1, steps=100)
+    # Ant's 78 contact-force entries: some bodies never touch the ground in 100 random steps
+    constant = scale == 1.0
+    assert 0 < int(constant.sum()) < loc.numel() and bool((scale > 0).all())
+    sample = make_target_env(cfg, None, (loc, scale), 1).rollout(100, break_when_any_done=False)
+    raw = (sample["next", "observation"] * scale + loc)[..., constant]  # un-normalised where not clipped
+    assert torch.equal(raw, raw.clamp(loc[constant] - OBS_CLIP, loc[constant] + OBS_CLIP))
+    # a tiny scale standardises a real value far outside the clip: the env clips it
+    tiny = (loc, torch.full_like(scale, 1e-4))
+    clipped = make_target_env(cfg, None, tiny, 1).rollout(20, break_when_any_done=False)["next", "observation"]
+    assert float(clipped.abs().max()) == OBS_CLIP
+
+
 def test_ppo_ant_main_in_process(recipes, tmp_path):
     import ppo_ant
 
