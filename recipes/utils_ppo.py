@@ -19,7 +19,6 @@ from torchrl.envs import (
     ExplorationType,
     ObservationNorm,
     RewardSum,
-    StepCounter,
     TransformedEnv,
     set_exploration_type,
 )
@@ -152,7 +151,6 @@ def make_target_env(
     if one_hot:
         env.append_transform(policy_observation())
     env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
-    env.append_transform(StepCounter())
     return env
 
 

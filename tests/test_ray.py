@@ -51,7 +51,7 @@ def test_ray_collector_runs_the_rm_stack_in_two_workers_and_takes_new_weights(mo
         ray.shutdown()
     first, last_batch = batches[0], batches[-1]
     assert len(batches) == 4 and first.shape == (2, 64)  # one row per remote collector
-    for key in ("rm_state", "shaped_reward", "episode_reward", "step_count"):
+    for key in ("rm_state", "shaped_reward", "episode_reward"):
         assert key in first["next"].keys()
     assert first["action"].std() > 0.1  # the initial policy's noisy actions
     assert torch.allclose(last_batch["action"], torch.ones_like(last_batch["action"]), atol=0.05)

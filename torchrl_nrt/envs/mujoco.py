@@ -13,8 +13,9 @@ Per-robot defaults (:data:`DEFAULTS`): HalfCheetah keeps the paper's goal (10) w
 the goal at 5; Hopper 0.15, 0.5, 1, 1.75 and the goal at 2.5; the DMC cheetah keeps A.3's positions.
 Every position is an option. ``docs/envs.md`` gives the measurements behind these choices.
 
-``num_envs`` > 1 runs that many copies of the task in the calling process (gymnasium's
-``SyncVectorEnv`` with its auto-reset off, so TorchRL resets each finished copy on its own;
+``num_envs`` > 1 runs that many copies of the task in the calling process
+(:class:`~torchrl_nrt.envs.gym_copies.GymCopies`: the entries of TorchRL's ``GymWrapper`` around
+gymnasium's ``SyncVectorEnv`` with its auto-reset off, so TorchRL resets each finished copy on its own;
 dm-control's cheetah through TorchRL's ``SerialEnv``): the env's batch size is ``[num_envs]`` and
 every entry, the RM state included, gains that leading dim. ``num_workers`` > 1 runs worker
 processes instead (TorchRL's ``ParallelEnv``).
@@ -40,10 +41,11 @@ from typing import Any
 import numpy as np
 import torch
 from torchrl.data import Unbounded
-from torchrl.envs import CatTensors, EnvBase, GymEnv, GymWrapper, ParallelEnv, SerialEnv, TransformedEnv
+from torchrl.envs import CatTensors, EnvBase, GymEnv, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.libs.dm_control import DMControlEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 
+from torchrl_nrt.envs.gym_copies import GymCopies
 from torchrl_nrt.envs.registry import Built, EnvSpec
 from torchrl_nrt.envs.sparse_goal import SparseGoalReward
 from torchrl_nrt.errors import NRTError
@@ -132,11 +134,12 @@ def _machine_for(name: str, *, checkpoints: Sequence[float] | None = None, goal_
     return checkpoint_machine(name, checkpoints, goal_reward)
 
 
-def _info_reader(shape: tuple[int, ...] = ()) -> default_info_dict_reader:
-    return default_info_dict_reader(
-        ["x_position", "reward_ctrl"],
-        spec=[Unbounded(shape, dtype=torch.float64), Unbounded(shape, dtype=torch.float32)],
-    )
+#: the ``info`` entries every sparse MuJoCo env writes, with their dtypes
+INFO_KEYS = {"x_position": torch.float64, "reward_ctrl": torch.float32}
+
+
+def _info_reader() -> default_info_dict_reader:
+    return default_info_dict_reader(list(INFO_KEYS), spec=[Unbounded((), dtype=d) for d in INFO_KEYS.values()])
 
 
 def _gym_env(env_id: str, max_steps: int, device: Any, num_envs: int = 1) -> EnvBase:
@@ -144,16 +147,8 @@ def _gym_env(env_id: str, max_steps: int, device: Any, num_envs: int = 1) -> Env
         env = GymEnv(env_id, device=device, max_episode_steps=max_steps)
         env.set_info_dict_reader(_info_reader())
         return env
-    import gymnasium
-
-    # in-process vector env; with auto-reset disabled TorchRL resets the finished envs itself
-    vector = gymnasium.vector.SyncVectorEnv(
-        [functools.partial(gymnasium.make, env_id, max_episode_steps=max_steps)] * num_envs,
-        autoreset_mode=gymnasium.vector.AutoresetMode.DISABLED,
-    )
-    env = GymWrapper(vector, device=device)
-    env.set_info_dict_reader(_info_reader((num_envs,)))
-    return env
+    # the copies in this process; TorchRL resets each finished copy on its own
+    return GymCopies(env_id, num_envs, max_episode_steps=max_steps, info_keys=INFO_KEYS, device=device)
 
 
 class _CheetahWithPosition(DMControlEnv):
