@@ -44,7 +44,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--sac-tasks", nargs="+", default=["SparseAnt"])
     parser.add_argument("--num-envs", type=int, nargs="+", default=[8, 1], help="PPO env copies (one row each)")
     parser.add_argument(
-        "--workers", type=int, nargs="+", default=[1], help="PPO recipe collector processes (the env copies split over them; a row each)"
+        "--workers", type=int, nargs="+", default=[2, 1], help="PPO recipe collector processes, the env copies split over them (a row each; the recipe's default is 2)"
     )
     parser.add_argument("--ppo-frames", type=int, default=40960, help="PPO frames per arm (2,048 per update)")
     parser.add_argument("--sac-frames", type=int, default=4000, help="SAC frames per arm, after 1,000 random ones")

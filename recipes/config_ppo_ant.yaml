@@ -23,7 +23,8 @@ env:
 collector:
   frames_per_batch: 2048     # frames per PPO iteration
   total_frames: 1000000      # training frames
-  num_workers: 1             # >1: a MultiSyncCollector of that many processes, env.num_envs copies split over them
+  num_workers: 2             # >1: a MultiSyncCollector of that many processes, env.num_envs copies split over them
+                             # (2: both cores of a 2-core machine step the copies; 1: one process, docs/benchmarks.md)
   backend: local             # local: Collector / MultiSyncCollector | ray: TorchRL's RayCollector, num_workers remote
                              # collectors with the transforms inside (pip install torchrl-nrt[ray])
   ray_address: null          # ray: an existing cluster's address; null starts a local one of num_workers CPUs

@@ -61,7 +61,7 @@ def test_ppo_ant_main_in_process(recipes, tmp_path):
     args = [
         "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=2", "loss.mini_batch_size=128",
         "env.num_envs=4", "env.max_steps=50", "eval.first=512", "eval.interval=512", "eval.episodes=2",
-        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "variant=ppo-nrt-rm-reward",
+        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "variant=ppo-nrt-rm-reward", "collector.num_workers=1",
     ]  # fmt: skip
     final = ppo_ant.main(args)
     assert set(final) >= {"eval/success_rate", "eval/return", "eval/final_rm_state"}

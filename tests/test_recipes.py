@@ -32,13 +32,14 @@ TINY = [
     "logger.backend=csv",
     "compile=false",
 ]
-TINY_ANT = [*TINY, "env.num_envs=2"]  # two env copies: the batched path of the loop and the evaluation
+TINY_ANT = [*TINY, "env.num_envs=2", "collector.num_workers=1"]  # two env copies in one process: the batched path
 
 
 @pytest.mark.parametrize("variant", ["ppo", "ppo-nrt-rm-reward"])
 def test_ppo_ant_smoke(tmp_path, variant):
+    # the shipped collector: two worker processes (here with 2 copies each)
     result = subprocess.run(
-        [sys.executable, str(RECIPES / "ppo_ant.py"), f"variant={variant}", f"logger.dir={tmp_path}", *TINY_ANT, "eval.sampled_episodes=1"],
+        [sys.executable, str(RECIPES / "ppo_ant.py"), f"variant={variant}", f"logger.dir={tmp_path}", *TINY, "env.num_envs=4", "eval.sampled_episodes=1"],
         capture_output=True,
         text=True,
         timeout=600,
