@@ -18,7 +18,7 @@ def test_shipped_mujoco_machines_are_the_paper_a3_machine(name):
 
 
 def test_unknown_env_name():
-    with pytest.raises(NRTError, match=r"no reward machine is shipped for 'Nope'; known: \['MiniworldSign', 'MiniworldSignWithTrap', 'NChain-5', 'NChain-9', 'NChain-F', 'SignWithTrap'"):
+    with pytest.raises(NRTError, match=r"no reward machine is shipped for 'Nope'; known: \['CheetahLoop', 'MiniworldSign', 'MiniworldSignWithTrap', 'NChain-5', 'NChain-9', 'NChain-F', 'SignWithTrap'"):
         load_rm("Nope")
     assert machine_names() == sorted(machine_names())
 
@@ -68,7 +68,7 @@ def test_every_env_has_one_spec_with_its_machine_source_and_keys():
     assert env_spec("SparseAnt").defaults == {"checkpoints": (1.0, 2.0, 3.0, 4.0), "goal": 5.0}
     assert env_spec("SparseAnt").simulator == "Ant-v5"
     assert {n for n in list_envs() if env_spec(n).state_keys} == {*source_names(), "NChain-9"}  # the tabular tasks
-    with pytest.raises(NRTError, match=r"unknown env 'Nope'; known: \['MiniworldSign'"):
+    with pytest.raises(NRTError, match=r"unknown env 'Nope'; known: \['CheetahLoop', 'MiniworldSign'"):
         env_spec("Nope")
     with pytest.raises(NRTError, match="no source task is paired with 'NChain-5'; paired targets:"):
         paired_source("NChain-5")

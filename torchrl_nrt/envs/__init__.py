@@ -7,7 +7,7 @@ whole stack fused into one transform; ``load_rm(name)`` returns the shipped mach
 machine file, exclusive propositions, paired source, state keys, defaults); ``load_source(name)``
 a shipped source artifact and ``paired_source(target)`` the name of the source the paper pairs
 with a target. Importing this package registers the specs of its env modules (``SPECS`` in
-``nchain``, ``sign``, ``mujoco``, ``miniworld_sign``); none imports an optional simulator before an
+``nchain``, ``sign``, ``mujoco``, ``cheetah_loop``, ``miniworld_sign``); none imports an optional simulator before an
 env is built.
 
 Examples:
@@ -25,7 +25,7 @@ from __future__ import annotations
 from importlib import resources
 from typing import TYPE_CHECKING
 
-from torchrl_nrt.envs import miniworld_sign, mujoco, nchain, sign
+from torchrl_nrt.envs import cheetah_loop, miniworld_sign, mujoco, nchain, sign
 from torchrl_nrt.envs.registry import (
     Built,
     EnvSpec,
@@ -62,7 +62,7 @@ __all__ = [
     "task_machine",
 ]
 
-for _spec in (*nchain.SPECS, *sign.SPECS, *mujoco.SPECS, *miniworld_sign.SPECS):
+for _spec in (*nchain.SPECS, *sign.SPECS, *mujoco.SPECS, *cheetah_loop.SPECS, *miniworld_sign.SPECS):
     register(_spec)
 
 
