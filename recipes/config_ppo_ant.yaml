@@ -13,7 +13,7 @@ env:
   max_steps: 1000            # episode limit (truncation)
   num_envs: 8                # copies of the task stepped together (frames_per_batch / num_envs steps each), in all: split over collector.num_workers
   control_penalty: true      # add the control cost to the sparse reward every step
-  checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7); else increasing
+  checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7; Ant 0.5,1,...,4); else increasing
                              # x positions, e.g. [2,4,6,8] for the paper's A.3 spacing; another count than
                              # four gives a chain machine with that many checkpoints (translated as usual)
   goal: null                 # null: the env's default goal x

@@ -12,9 +12,18 @@ from torchrl_nrt.transforms import RewardMachineReward, RewardMachineStateObserv
 from .conftest import load
 
 
-@pytest.mark.parametrize("name", ["SparseHalfCheetah", "SparseHopper", "SparseAnt", "SparseCheetahDMC"])
+@pytest.mark.parametrize("name", ["SparseHalfCheetah", "SparseHopper", "SparseCheetahDMC"])
 def test_shipped_mujoco_machines_are_the_paper_a3_machine(name):
     assert load_rm(name) == load("halfcheetah_a3.rm")
+
+
+def test_sparse_ants_shipped_machine_is_the_a3_chain_with_eight_checkpoints():
+    from torchrl_nrt.envs.mujoco import checkpoint_machine
+
+    rm = load_rm("SparseAnt")
+    assert rm == checkpoint_machine("SparseAnt", [0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4])
+    assert len(rm.states) == 10 and rm.terminal_states == (9,)
+    assert checkpoint_machine("SparseAnt", [1, 2, 3, 4]) == load("halfcheetah_a3.rm")
 
 
 def test_unknown_env_name():
@@ -65,7 +74,7 @@ def test_every_env_has_one_spec_with_its_machine_source_and_keys():
             assert paired_source(name) == spec.paired_source in source_names()
             assert load_source(spec.paired_source).rm == load_rm(spec.paired_source)
     assert env_spec("NChain-9").exclusive == (("a", "b", "c", "d", "g"),)
-    assert env_spec("SparseAnt").defaults == {"checkpoints": (1.0, 2.0, 3.0, 4.0), "goal": 5.0}
+    assert env_spec("SparseAnt").defaults == {"checkpoints": (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0), "goal": 5.0}
     assert env_spec("SparseAnt").simulator == "Ant-v5"
     assert {n for n in list_envs() if env_spec(n).state_keys} == {*source_names(), "NChain-9"}  # the tabular tasks
     with pytest.raises(NRTError, match=r"unknown env 'Nope'; known: \['CheetahLoop', 'MiniworldSign'"):

@@ -50,7 +50,8 @@ def test_scripted_push_fires_every_checkpoint_in_order_and_pays_at_goal(name):
     env.close()
     states = data["next", "rm_state"].tolist()
     visited = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
-    assert visited == [0, 1, 2, 3, 4, 5] or visited == [1, 2, 3, 4, 5]
+    chain = list(range(len(DEFAULTS[name][1]) + 2))  # every checkpoint's state, then the goal's
+    assert visited == chain or visited == chain[1:]
     reward = data["next", "reward"].squeeze(-1)
     assert reward[-1].item() == pytest.approx(1000.0 + data["next", "reward_ctrl"][-1].item())
     assert (reward[:-1] <= 0).all()  # only control penalties before the goal
@@ -177,7 +178,8 @@ def test_any_number_of_checkpoints_gives_a_chain_of_that_length():
         visited.append(int(u))
     assert sorted(set(visited)) == list(range(10)) and visited == sorted(visited)
     env.close()
-    assert task_machine("SparseAnt") == task_machine("SparseAnt", checkpoints=(1, 2, 3, 4)) == load_rm("SparseAnt")
+    assert task_machine("SparseAnt") == load_rm("SparseAnt")
+    assert task_machine("SparseAnt", checkpoints=(1, 2, 3, 4)) == load_rm("SparseHopper")  # the A.3 machine
 
 
 @pytest.mark.parametrize("points", [None, (1.0, 2.0, 3.0, 4.0), (1.0, 2.0)])

@@ -33,7 +33,7 @@ from torchrl_nrt.translation import translate
 
 from .strategies import machines
 
-MUJOCO = ["SparseHalfCheetah", "SparseHopper", "SparseAnt", "SparseCheetahDMC"]
+MUJOCO = ["SparseHalfCheetah", "SparseHopper", "SparseCheetahDMC"]  # the A.3 machine (SparseAnt: eight checkpoints)
 
 
 def assert_valid(source, target, state_map, kind):
@@ -82,6 +82,18 @@ def test_nchain_f_to_sparse_mujoco_is_homomorphic(target):
     assert len(list(all_rm_homomorphisms(source, load_rm(target)))) == 5  # which stage is skipped
 
 
+def test_nchain_f_onto_sparse_ants_eight_checkpoints_pays_every_checkpoint():
+    """SparseAnt's default chain has more states than NChain-F: a homomorphic match, the rest interpolated."""
+    source, target = load_source("NChain-F"), load_rm("SparseAnt")
+    found = match(source.rm, target)
+    assert found.kind == "homomorphic" and len(target.states) == 10
+    assert found.state_map[0] == 0 and found.state_map[9] == 6  # start to start, goal to F's terminal
+    assert None in found.state_map.values()  # some checkpoints have no source state
+    table = translate(source.potentials, found, target, gamma=source.gamma, shaping="progress")
+    phi = table.potentials.tolist()
+    assert phi[0] == 0.0 and all(b > a for a, b in zip(phi[:9], phi[1:9]))  # every checkpoint pays
+
+
 def test_sign_pairs_are_isomorphic_and_the_trap_maps_to_the_trap():
     found = match(load_rm("TextSign"), load_rm("MiniworldSign"))
     assert found.kind == "isomorphic" and found.state_map == {0: 0, 1: 1, 2: 2, 3: 3}
@@ -101,11 +113,11 @@ def test_accepting_and_failing_terminals_never_mix():
 
 def test_no_match_error_names_sizes_and_degrees():
     with pytest.raises(MatchError, match=r"sizes: source 6 states / 9 edges, target 6 / 5; .*out-degrees: source \[0, 1, 2, 2, 2, 2\]"):
-        match(load_rm("NChain-5"), load_rm("SparseAnt"))
+        match(load_rm("NChain-5"), load_rm("SparseHopper"))
 
 
 def test_approximate_mode_reports_a_score():
-    found = match(load_rm("NChain-5"), load_rm("SparseAnt"), approximate=True)
+    found = match(load_rm("NChain-5"), load_rm("SparseHopper"), approximate=True)
     assert found.kind == "approximate" and 0.0 <= found.score < 1.0
     assert found.state_map[0] == 0 and found.state_map[5] == 5  # initial and accepting kept by the kind costs
     exact = approximate_match(load_rm("TextSign"), load_rm("MiniworldSign"))
@@ -228,7 +240,7 @@ def discounted(values, gamma):
     return sum(gamma**t * v for t, v in enumerate(values))
 
 
-@pytest.mark.parametrize(("source", "target"), [("NChain-F", "SparseAnt"), ("NChain-5", "NChain-9"), ("TextSign", "SignWithTrap")])
+@pytest.mark.parametrize(("source", "target"), [("NChain-F", "SparseHopper"), ("NChain-5", "NChain-9"), ("TextSign", "SignWithTrap")])
 def test_eq8_translated_sums_equal_the_source_sums_along_mapped_trajectories(source, target):
     src, tgt = load_rm(source), load_rm(target)
     gamma = 0.9
@@ -308,7 +320,7 @@ def machine_file(name):
 
 
 def test_cli_match_json_and_failure():
-    ok = nrt("match", machine_file("NChain-F"), machine_file("SparseAnt"), "--json")
+    ok = nrt("match", machine_file("NChain-F"), machine_file("SparseHopper"), "--json")
     assert ok.returncode == 0, ok.stderr
     assert json.loads(ok.stdout) == {
         "kind": "homomorphic",
@@ -316,12 +328,12 @@ def test_cli_match_json_and_failure():
         "proposition_map": {"a": "F", "c": "A", "e": "B", "f": "C", "g": "D"},
         "score": 1.0,
     }
-    text = nrt("match", machine_file("NChain-F"), machine_file("SparseAnt"))
+    text = nrt("match", machine_file("NChain-F"), machine_file("SparseHopper"))
     assert "target state 5 -> source state 6" in text.stdout.splitlines()
     assert "target proposition 'a' -> source proposition 'F'" in text.stdout.splitlines()
-    fail = nrt("match", machine_file("NChain-5"), machine_file("SparseAnt"))
+    fail = nrt("match", machine_file("NChain-5"), machine_file("SparseHopper"))
     assert fail.returncode == 1 and "no isomorphic or homomorphic match" in fail.stderr
-    approx = nrt("match", machine_file("NChain-5"), machine_file("SparseAnt"), "--json", "--approximate")
+    approx = nrt("match", machine_file("NChain-5"), machine_file("SparseHopper"), "--json", "--approximate")
     assert json.loads(approx.stdout)["kind"] == "approximate"
 
 
@@ -361,7 +373,7 @@ def test_shipped_source_artifacts(name):
 
 
 @pytest.mark.parametrize(
-    "target", ["NChain-9", "SparseHalfCheetah", "SparseHopper", "SparseAnt", "SparseCheetahDMC", "MiniworldSign", "MiniworldSignWithTrap"]
+    "target", ["NChain-9", "SparseHalfCheetah", "SparseHopper", "SparseCheetahDMC", "MiniworldSign", "MiniworldSignWithTrap"]
 )
 def test_paired_sources_match_every_target_state(target):
     """The paper's pairs: the paired source's machine matches the target's exactly, no state left unmapped."""
@@ -385,7 +397,7 @@ def test_learned_nchain5_potentials_are_close_to_exact():
 
 def test_cli_draw_with_match(tmp_path):
     out = tmp_path / "m.png"
-    result = nrt("draw", machine_file("NChain-F"), "--match", machine_file("SparseAnt"), "-o", str(out))
+    result = nrt("draw", machine_file("NChain-F"), "--match", machine_file("SparseHopper"), "-o", str(out))
     assert result.returncode == 0, result.stderr
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20_000
 
@@ -529,7 +541,7 @@ def test_a_step_into_the_trap_pays_the_failure_penalty(failure):
 
 
 def test_translate_rejects_bad_options():
-    src, tgt = load_rm("NChain-F"), load_rm("SparseAnt")
+    src, tgt = load_rm("NChain-F"), load_rm("SparseHopper")
     pots, found = machine_values(src, 0.9), match(src, tgt)
     with pytest.raises(RewardTableError, match=r"shaping must be one of \('auto', 'progress', 'paper'\), got 'potential'"):
         translate(pots, found, tgt, shaping="potential")
@@ -540,7 +552,7 @@ def test_translate_rejects_bad_options():
 
 
 def test_terminal_potential_is_checked_and_round_trips_through_json():
-    src, tgt = load_rm("NChain-F"), load_rm("SparseAnt")
+    src, tgt = load_rm("NChain-F"), load_rm("SparseHopper")
     table = translate(machine_values(src, 0.9), match(src, tgt), tgt)
     again = RewardTable.from_json(table.to_json(tgt))
     assert again.terminal_potential == "keep" and torch.equal(again.potentials, table.potentials)
@@ -660,7 +672,7 @@ def test_approximate_match_keeps_kinds_and_depth_order(seed):
 
 
 def test_approximate_match_leaves_the_trap_out_when_the_target_has_none():
-    found = approximate_match(load_rm("SignWithTrap"), load_rm("SparseAnt"))
+    found = approximate_match(load_rm("SignWithTrap"), load_rm("SparseHopper"))
     assert 4 not in found.state_map.values()  # SignWithTrap's trap
     assert found.state_map[5] == 3  # accepting to accepting
-    assert "target edge 0 -> 1: kept as source edge 0 -> 1" in found.explain(load_rm("SignWithTrap"), load_rm("SparseAnt"))
+    assert "target edge 0 -> 1: kept as source edge 0 -> 1" in found.explain(load_rm("SignWithTrap"), load_rm("SparseHopper"))

@@ -7,9 +7,9 @@ their outputs into preallocated arrays, where the two wrapped layers build and m
 per step. Where the measurements behind it are: ``docs/benchmarks.md``.
 
 Examples:
-    >>> env = GymCopies("Ant-v5", 2, max_episode_steps=50, info_keys={"x_position": torch.float64})
+    >>> env = GymCopies("HalfCheetah-v5", 2, max_episode_steps=50, info_keys={"x_position": torch.float64})
     >>> env.batch_size, env.observation_spec["observation"].shape
-    (torch.Size([2]), torch.Size([2, 105]))
+    (torch.Size([2]), torch.Size([2, 17]))
     >>> _ = env.set_seed(0)
     >>> data = env.rollout(60, break_when_any_done=False)
     >>> data["next", "x_position"].shape, bool(data["next", "truncated"][:, 49].all())

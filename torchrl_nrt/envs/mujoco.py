@@ -5,13 +5,15 @@ Names: ``SparseHalfCheetah``, ``SparseHopper``, ``SparseAnt`` (gymnasium ``*-v5`
 robot's dynamics and its own failure terminations (Hopper and Ant end when unhealthy), replaces
 the reward with 1000 on passing the goal (the episode ends there) plus, by default, the control
 penalty every step, and reads ``x_position`` (and ``reward_ctrl``) into the tensordict. The
-labels are the A.3 machine's checkpoints: proposition ``c, e, f, g`` when ``x_position`` exceeds
-the 1st..4th checkpoint, ``a`` when it exceeds the goal.
+labels are the machine's checkpoints: with four (the A.3 machine), proposition ``c, e, f, g`` when
+``x_position`` exceeds the 1st..4th checkpoint, ``a`` when it exceeds the goal; another count
+numbers them ``c1 .. cn`` (:func:`checkpoint_machine`).
 
 Per-robot defaults (:data:`DEFAULTS`): HalfCheetah keeps the paper's goal (10) with checkpoints 1, 3,
-5, 7 (the paper's A.3 positions are 2, 4, 6, 8: ``checkpoints=(2, 4, 6, 8)``); Ant has 1, 2, 3, 4 and
-the goal at 5; Hopper 0.15, 0.5, 1, 1.75 and the goal at 2.5; the DMC cheetah keeps A.3's positions.
-Every position is an option. ``docs/envs.md`` gives the measurements behind these choices.
+5, 7 (the paper's A.3 positions are 2, 4, 6, 8: ``checkpoints=(2, 4, 6, 8)``); Ant has eight, every
+half metre from 0.5 to 4, and the goal at 5 (the A.3 machine: ``checkpoints=(1, 2, 3, 4)``); Hopper
+0.15, 0.5, 1, 1.75 and the goal at 2.5; the DMC cheetah keeps A.3's positions. Every position is an
+option. ``docs/envs.md`` gives the measurements behind these choices.
 
 ``num_envs`` > 1 runs that many copies of the task in the calling process
 (:class:`~torchrl_nrt.envs.gym_copies.GymCopies`: the entries of TorchRL's ``GymWrapper`` around
@@ -67,7 +69,7 @@ CHECKPOINT_PROPOSITIONS = ("c", "e", "f", "g", "a")
 DEFAULTS: dict[str, tuple[str, tuple[float, ...], float]] = {
     "SparseHalfCheetah": ("HalfCheetah-v5", (1.0, 3.0, 5.0, 7.0), 10.0),  # A.3: (2, 4, 6, 8); see above
     "SparseHopper": ("Hopper-v5", (0.15, 0.5, 1.0, 1.75), 2.5),
-    "SparseAnt": ("Ant-v5", (1.0, 2.0, 3.0, 4.0), 5.0),
+    "SparseAnt": ("Ant-v5", (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0), 5.0),  # A.3's chain: (1, 2, 3, 4)
     "SparseCheetahDMC": ("cheetah", (2.0, 4.0, 6.0, 8.0), 10.0),
 }
 
@@ -108,15 +110,18 @@ def checkpoint_machine(name: str, checkpoints: Sequence[float] | None = None, go
 
     A chain: state ``i`` moves to ``i + 1`` when ``x`` passes checkpoint ``i + 1`` (control cost on
     every edge), the last inner state ends in the terminal state on the goal, paying ``goal_reward``.
-    Four checkpoints and the default ``goal_reward`` give the shipped A.3 machine
-    (``load_rm(name)``). The one home of the machine for the env and for translation.
+    The defaults give the task's shipped machine (``load_rm(name)``: the A.3 machine of four
+    checkpoints, or SparseAnt's eight-checkpoint chain). The one home of the machine for the env and
+    for translation.
 
     Examples:
         >>> rm = checkpoint_machine("SparseAnt", [0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4])
         >>> len(rm.states), rm.terminal_states, rm.propositions[:2], rm.accepting_states
         (10, (9,), ('a', 'c1'), (9,))
         >>> from torchrl_nrt.envs import load_rm
-        >>> checkpoint_machine("SparseAnt") == load_rm("SparseAnt")
+        >>> checkpoint_machine("SparseAnt") == load_rm("SparseAnt") == rm
+        True
+        >>> checkpoint_machine("SparseHalfCheetah") == load_rm("SparseHalfCheetah")  # the A.3 machine
         True
         >>> checkpoint_machine("SparseAnt", goal_reward=1.0).edges[-1].reward
         ConstantReward(value=1.0)
@@ -217,7 +222,7 @@ SPECS = tuple(
     EnvSpec(
         name,
         functools.partial(_build, name),
-        "sparse_mujoco.rm",
+        "sparse_ant.rm" if name == "SparseAnt" else "sparse_mujoco.rm",
         paired_source="NChain-F",
         simulator=simulator,
         defaults={"checkpoints": checkpoints, "goal": goal},

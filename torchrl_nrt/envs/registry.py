@@ -141,7 +141,7 @@ def task_machine(name: str, **options: Any) -> RewardMachine:
 
     Examples:
         >>> len(task_machine("SparseAnt").states), len(task_machine("SparseAnt", checkpoints=[1, 2], goal=3).states)
-        (6, 4)
+        (10, 4)
     """
     spec = env_spec(name)
     return spec.load_rm() if spec.machine_for is None else spec.machine_for(**options)
