@@ -45,8 +45,8 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("SparseHopper", "ppo-nrt-reward/checkpoints-0.5-1-1.5-2", "0.5, 1, 1.5, 2"),
     ]),
     "denser_target": ("A denser target machine (NChain-F translated onto it)", [
-        ("SparseAnt", "ppo-nrt-reward", "4 checkpoints: 1, 2, 3, 4 (default)"),
-        ("SparseAnt", "ppo-nrt-reward/8-checkpoints", "8 checkpoints: 0.5, 1, ..., 4"),
+        ("SparseAnt", "ppo-nrt-reward/4-checkpoints", "4 checkpoints: 1, 2, 3, 4 (the A.3 machine)"),
+        ("SparseAnt", "ppo-nrt-reward/8-checkpoints", "8 checkpoints: 0.5, 1, ..., 4 (default from 24d2de5)"),
     ]),
     "rm_observation": ("RM state in the observation", [
         ("SparseHalfCheetah", "ppo-nrt-reward/shorter-run", "without (default)"),
