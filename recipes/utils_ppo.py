@@ -183,7 +183,7 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
     hidden = list(cfg.model.hidden)
     actor_net = nn.Sequential(
         MLP(in_features=n_obs, out_features=2 * n_act, num_cells=hidden, activation_class=nn.Tanh),
-        NormalParamExtractor(scale_mapping="biased_softplus_1.0"),
+        NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.model.default_scale}"),
     )
     critic_net = MLP(in_features=n_obs, out_features=1, num_cells=hidden, activation_class=nn.Tanh)
     for net, gain in ((actor_net, 1.0), (critic_net, 0.01)):
