@@ -28,6 +28,7 @@ from torchrl.objectives.value import GAE
 from utils_common import Config, policy_observation
 
 from torchrl_nrt.envs import load_source, make_env, make_stacked_env, paired_source, task_machine
+from torchrl_nrt.envs.cheetah_loop import loops
 from torchrl_nrt.generation import load_generated
 from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
@@ -113,7 +114,9 @@ def checkpoint_options(cfg: Config) -> dict[str, Any]:
 
 def env_options(cfg: Config) -> dict[str, Any]:
     """The target env's options from the config."""
-    options: dict[str, Any] = {"max_steps": cfg.env.max_steps, "control_penalty": cfg.env.control_penalty}
+    options: dict[str, Any] = {"max_steps": cfg.env.max_steps}
+    if not cfg.env.control_penalty:  # the default is the env's own (an env without the option takes no False)
+        options["control_penalty"] = False
     options.update(checkpoint_options(cfg))
     if cfg.env.goal is not None:
         options["goal"] = cfg.env.goal
@@ -297,8 +300,13 @@ def evaluate(
     *,
     sampled: bool = False,
     max_steps: int = 10_000,
+    initial: int = 0,
 ) -> dict[str, float]:
-    """Evaluation episodes: success rate (accepting RM state reached), true task return, mean final RM state.
+    """Evaluation episodes: success rate, true task return, mean final RM state.
+
+    Success: the episode reaches an accepting RM state; with no ``accepting`` states (a machine
+    that loops, e.g. CheetahLoop's), it completes at least one loop (steps back into the initial
+    state ``initial``, :func:`torchrl_nrt.envs.cheetah_loop.loops`).
 
     A batched env (batch size ``[N]``) plays ``N`` episodes at once: one rollout of ``max_steps``
     steps, each copy's first episode scored (a copy still running at the end is scored as it
@@ -326,7 +334,11 @@ def evaluate(
             end = torch.where(done.any(-1), done.int().argmax(-1), data.shape[-1] - 1)
             first = steps <= end.unsqueeze(-1)
             final = nxt["rm_state"].reshape(data.shape).gather(-1, end.unsqueeze(-1)).squeeze(-1)
-            successes += torch.isin(final, accept).float().tolist()
+            if accepting:
+                successes += torch.isin(final, accept).float().tolist()
+            else:
+                u, u_next = data["rm_state"].reshape(data.shape), nxt["rm_state"].reshape(data.shape)
+                successes += ((loops(u, u_next, initial) * first).sum(-1) > 0).float().tolist()
             returns += (nxt["reward"].reshape(data.shape) * first).sum(-1).tolist()
             finals += final.float().tolist()
     prefix = "eval/sampled_" if sampled else "eval/"
@@ -339,22 +351,24 @@ def evaluate(
 
 def evaluation(cfg: Config, env: TransformedEnv, actor: ProbabilisticActor, accepting: list[int]) -> dict[str, float]:
     """``eval.episodes`` deterministic episodes, and ``eval.sampled_episodes`` sampled ones when > 0."""
-    steps = cfg.env.max_steps
-    metrics = evaluate(env, actor, cfg.eval.episodes, accepting, max_steps=steps)
+    steps, initial = cfg.env.max_steps, target_machine(cfg)[0].initial_index
+    metrics = evaluate(env, actor, cfg.eval.episodes, accepting, max_steps=steps, initial=initial)
     if cfg.eval.sampled_episodes:
-        metrics.update(evaluate(env, actor, cfg.eval.sampled_episodes, accepting, sampled=True, max_steps=steps))
+        metrics.update(evaluate(env, actor, cfg.eval.sampled_episodes, accepting, sampled=True, max_steps=steps, initial=initial))
     return metrics
 
 
 def train_metrics(data: Any, num_states: int, accepting: list[int], shaped: bool) -> dict[str, float]:
-    """Per-batch metrics: finished episodes' return and success, RM state visits, mean shaping term."""
+    """Per-batch metrics: finished episodes' return and success (machines with accepting states), RM state visits,
+    mean shaping term."""
     nxt = data["next"]
     done = nxt["done"].squeeze(-1)
     out: dict[str, float] = {}
     if done.any():
         out["train/episode_reward"] = float(nxt["episode_reward"][done].mean())
-        final = nxt["rm_state"][done]
-        out["train/success_rate"] = float(torch.isin(final, torch.tensor(accepting)).float().mean())
+        if accepting:  # a looping machine's success spans the episode, not its last state: left to evaluation
+            final = nxt["rm_state"][done]
+            out["train/success_rate"] = float(torch.isin(final, torch.tensor(accepting)).float().mean())
     visits = torch.bincount(nxt["rm_state"].reshape(-1), minlength=num_states)
     for u, count in enumerate(visits.tolist()):
         out[f"rm/visits_u{u}"] = float(count)

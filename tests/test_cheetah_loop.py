@@ -55,3 +55,5 @@ def test_a_stacked_env_translates_on_top_of_the_task_reward():
 def test_bad_thresholds_are_named():
     with pytest.raises(NRTError, match=r"CheetahLoop needs lower < upper, got lower=2.0, upper=-2.0"):
         make_env("CheetahLoop", lower=2.0, upper=-2.0)
+    with pytest.raises(NRTError, match=r"'CheetahLoop' does not take option\(s\) \['control_penalty'\]"):
+        make_env("CheetahLoop", control_penalty=False)  # the machine's control cost is the task's

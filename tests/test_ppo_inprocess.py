@@ -113,3 +113,27 @@ def test_worker_processes_split_the_copies_and_replay_distinct_resets(recipes):
     assert len({tuple(row.tolist()) for row in first}) == 4
     with pytest.raises(SystemExit, match=r"env.num_envs=3 copies do not split over collector.num_workers=2 workers"):
         copies_per_worker(load_config(RECIPES / "config_ppo_ant.yaml", ["env.num_envs=3", "collector.num_workers=2"], VARIANTS))
+
+
+def test_evaluation_scores_a_machine_without_accepting_states_by_its_loops(recipes):
+    """CheetahLoop has no accepting state: an episode succeeds when it completes a loop."""
+    from tensordict.nn import TensorDictModule
+    from utils_ppo import evaluate
+
+    from torchrl_nrt.envs import make_stacked_env
+    from torchrl_nrt.envs.cheetah_loop import loops
+
+    def play(episode_steps: int):
+        env = make_stacked_env("CheetahLoop", None, max_steps=episode_steps, lower=-0.6, upper=-0.03, seed=0)
+        policy = TensorDictModule(lambda obs: torch.rand(*obs.shape[:-1], 6) * 2 - 1, ["observation"], ["action"])
+        return env, policy
+
+    for steps in (400, 5):  # a random cheetah drifts back past -0.6 within 400 steps, not within 5
+        env, policy = play(steps)
+        torch.manual_seed(0)
+        data = env.rollout(steps, policy)
+        expected = float(loops(data["rm_state"], data["next", "rm_state"]).sum() > 0)
+        env, policy = play(steps)
+        torch.manual_seed(0)
+        scored = evaluate(env, policy, 1, [], max_steps=steps)
+        assert scored["eval/success_rate"] == expected == (1.0 if steps == 400 else 0.0)

@@ -133,6 +133,12 @@ def test_dqn_nchain_rejects_a_ppo_variant(tmp_path):
     assert result.returncode != 0 and "variant must be one of" in result.stderr
 
 
+def test_sac_crm_on_the_loop_machine(tmp_path):
+    """CheetahLoop (no terminal state, no paired source) runs through the SAC recipe with counterfactual replay."""
+    run("sac_ant.py", "env.name=CheetahLoop", "variant=sac-crm", f"logger.dir={tmp_path}", *SAC_TINY)
+    check_run(tmp_path / "CheetahLoop-sac-crm-s0", [100, 200], "sac-crm", "CheetahLoop")
+
+
 @pytest.mark.parametrize("variant", ["sac", "sac-nrt-reward"])
 def test_sac_ant_smoke(tmp_path, variant):
     result = run("sac_ant.py", f"variant={variant}", f"logger.dir={tmp_path}", *SAC_TINY)

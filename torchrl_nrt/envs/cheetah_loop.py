@@ -54,14 +54,17 @@ def loop_conditions(lower: float = -2.0, upper: float = 2.0) -> dict[str, dict[s
             "d": {"key": "x_position", "op": "<", "value": float(lower)}}  # fmt: skip
 
 
-def loops(rm_state: torch.Tensor, next_rm_state: torch.Tensor) -> torch.Tensor:
-    """The loops completed on each step: 1 where the machine goes from state 1 back to state 0.
+def loops(rm_state: torch.Tensor, next_rm_state: torch.Tensor, initial: int = 0) -> torch.Tensor:
+    """The loops completed on each step: 1 where the machine steps back into its ``initial`` state.
+
+    On the loop machine that is the paying edge ``1 -> 0``; on any machine without accepting states
+    it is what the recipes score as success (at least one loop in an episode).
 
     Examples:
         >>> loops(torch.tensor([0, 1, 1, 0]), torch.tensor([1, 1, 0, 0])).tolist()
         [0, 0, 1, 0]
     """
-    return ((rm_state == 1) & (next_rm_state == 0)).long()
+    return ((rm_state != initial) & (next_rm_state == initial)).long()
 
 
 def _build(
