@@ -6,9 +6,11 @@ import pytest
 import torch
 
 from torchrl_nrt.envs import load_rm, make_env, make_stacked_env
-from torchrl_nrt.envs.cheetah_loop import LOOP_REWARD, loops
+from torchrl_nrt.envs.cheetah_loop import loops
 from torchrl_nrt.errors import NRTError
 from torchrl_nrt.rm.reward_table import RewardTable
+
+LOOP_PAY = 500.0  # the task's pay per loop (machines/cheetah_loop.rm, Toro Icarte's t10)
 
 
 def expected_rewards(x: list[float], ctrl: list[float], lower: float, upper: float) -> tuple[list[float], int]:
@@ -20,7 +22,7 @@ def expected_rewards(x: list[float], ctrl: list[float], lower: float, upper: flo
             out.append(ci)
         elif xi < lower:
             armed, count = False, count + 1
-            out.append(LOOP_REWARD)
+            out.append(LOOP_PAY)
         else:
             out.append(ci)
     return out, count

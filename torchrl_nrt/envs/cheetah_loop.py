@@ -34,10 +34,8 @@ from torchrl_nrt.rm.machine import RewardMachine
 from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.transforms import RewardMachineStack
 
-__all__ = ["LOOP_REWARD", "SPECS", "TASK_STATE_KEY", "loop_conditions", "loops"]
+__all__ = ["SPECS", "TASK_STATE_KEY", "loop_conditions", "loops"]
 
-#: what the machine pays for one loop (its return edge ``1 -> 0``)
-LOOP_REWARD = 500.0
 #: the entry of the machine state that defines the task reward (private to the task)
 TASK_STATE_KEY = "task_rm_state"
 

@@ -107,8 +107,8 @@ class GymCopies(EnvBase):
             self._obs[i], reward[i], flags[0, i], flags[1, i], env_info = env.step(actions[i])
             for k, column in info.items():
                 column[i] = env_info[k]
-        terminated = torch.from_numpy(flags[0].copy()).unsqueeze(-1)
-        truncated = torch.from_numpy(flags[1].copy()).unsqueeze(-1)
+        terminated = torch.from_numpy(flags[0]).unsqueeze(-1)  # fresh arrays each step: no copy needed
+        truncated = torch.from_numpy(flags[1]).unsqueeze(-1)
         out = self._out(self._obs, info)
         out.update(
             reward=torch.from_numpy(reward).to(torch.float32).unsqueeze(-1),
