@@ -233,25 +233,22 @@ def make_update(
 ) -> Callable[[TensorDictBase], TensorDictBase]:
     """One gradient step on a mini-batch: the loss terms summed, backward, gradient-norm clipping, ``optim.step()``.
 
-    With ``compile`` the loss's forward and backward go through ``torch.compile`` (compiled on the
-    first mini-batch, again for a new mini-batch size); the clipping and the optimiser step stay eager,
-    so changing the learning rate between steps costs no recompilation. Returns the detached loss terms.
+    With ``compile`` the loss module's forward goes through ``torch.compile`` (its backward is the
+    compiled graph's backward); the sum, the clipping and the optimiser step stay eager, so changing
+    the learning rate between steps costs no recompilation, and one compiled region (with one guard
+    check) runs per step. Compiled on the first mini-batch, again for a new mini-batch size. Returns
+    the detached loss terms.
     """
     params = list(loss_module.parameters())
-
-    def forward_backward(batch: TensorDictBase) -> TensorDictBase:
-        out = loss_module(batch)
-        sum(value for key, value in out.items() if key.startswith("loss_")).backward()
-        return out.detach()
-
-    step = torch.compile(forward_backward) if compile else forward_backward
+    loss = torch.compile(loss_module) if compile else loss_module
 
     def update(batch: TensorDictBase) -> TensorDictBase:
         optim.zero_grad(set_to_none=True)
-        out = step(batch)
+        out = loss(batch)
+        sum(value for key, value in out.items() if key.startswith("loss_")).backward()
         torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
         optim.step()
-        return out
+        return out.detach()
 
     return update
 
