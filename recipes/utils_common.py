@@ -161,7 +161,7 @@ class RunRecord:
     Args:
         cfg: the recipe's configuration.
         run_dir, exp_name: from :func:`make_run_dir`.
-        frames: frames already done (a resumed run appends to its results file).
+        frames: frames already done (a resumed run keeps its results rows up to them and appends).
         state: the modules saved in a checkpoint (loss, optimiser, exploration).
         buffer: the replay buffer, saved with the checkpoints (``None``: not saved).
     """
@@ -171,7 +171,7 @@ class RunRecord:
     ) -> None:
         self.cfg, self.run_dir, self.exp_name, self.state, self.buffer = cfg, run_dir, exp_name, state, buffer
         self.logger = make_logger(cfg, run_dir, exp_name)
-        self.results = results_file(run_dir, resumed=bool(cfg.checkpoint.resume))
+        self.results = results_file(run_dir, resumed_at=frames if cfg.checkpoint.resume else None)
         self.curve = run_dir / "learning_curve.png"
         files = {"results": self.results, "curve": self.curve, "checkpoint": run_dir / "checkpoint.pt"}
         self.progress = Progress(cfg.collector.total_frames, frames, files)
@@ -427,9 +427,33 @@ def replay_buffer(cfg: Config, rm: RewardMachine, table: RewardTable | None, *, 
     )
 
 
-def results_file(run_dir: Path, resumed: bool) -> Path:
-    """``run_dir/results.jsonl``: emptied for a fresh run, kept (appended to) for a resumed one."""
+def results_file(run_dir: Path, resumed_at: int | None) -> Path:
+    """``run_dir/results.jsonl``, emptied for a fresh run or cut back to a resumed run's checkpoint.
+
+    A fresh run (``resumed_at=None``) starts an empty file. A run resumed from a checkpoint of
+    ``resumed_at`` frames keeps the rows up to those frames and drops the later ones: they belong to
+    the interrupted continuation, which the resumed run plays again.
+
+    Example:
+        >>> import tempfile
+        >>> folder = Path(tempfile.mkdtemp())
+        >>> _ = (folder / "results.jsonl").write_text("".join(json.dumps({"frames": f}) + "\\n" for f in (100, 200, 300)))
+        >>> path = results_file(folder, resumed_at=200)
+        results.jsonl: 1 row after the checkpoint's 200 frames dropped (the resumed run plays them again)
+        >>> [json.loads(line)["frames"] for line in path.read_text().splitlines()]
+        [100, 200]
+    """
     path = run_dir / "results.jsonl"
-    if not resumed and path.exists():
+    if not path.exists():
+        return path
+    if resumed_at is None:
         path.unlink()
+        return path
+    lines = path.read_text(encoding="utf-8").splitlines()
+    kept = [line for line in lines if line.strip() and json.loads(line)["frames"] <= resumed_at]
+    dropped = sum(1 for line in lines if line.strip()) - len(kept)
+    if dropped:
+        path.write_text("".join(line + "\n" for line in kept), encoding="utf-8")
+        rows = "row" if dropped == 1 else "rows"
+        print(f"{path.name}: {dropped} {rows} after the checkpoint's {resumed_at} frames dropped (the resumed run plays them again)")
     return path

@@ -137,3 +137,18 @@ def test_evaluation_scores_a_machine_without_accepting_states_by_its_loops(recip
         torch.manual_seed(0)
         scored = evaluate(env, policy, 1, [], max_steps=steps)
         assert scored["eval/success_rate"] == expected == (1.0 if steps == 400 else 0.0)
+
+
+def test_a_resumed_run_drops_the_results_rows_after_its_checkpoint(recipes, tmp_path, capsys):
+    """Rows past the checkpoint's frames belong to the interrupted continuation: dropped, and said so."""
+    from utils_common import results_file
+
+    path = tmp_path / "results.jsonl"
+    path.write_text("".join(json.dumps({"frames": f, "eval_success_rate": 0.1}) + "\n" for f in (100, 200, 300, 400)))
+    assert results_file(tmp_path, resumed_at=200) == path
+    assert [json.loads(line)["frames"] for line in path.read_text().splitlines()] == [100, 200]
+    assert "results.jsonl: 2 rows after the checkpoint's 200 frames dropped" in capsys.readouterr().out
+    results_file(tmp_path, resumed_at=200)  # nothing later: the file stays, nothing said
+    assert len(path.read_text().splitlines()) == 2 and capsys.readouterr().out == ""
+    results_file(tmp_path, resumed_at=None)  # a fresh run
+    assert not path.exists()
