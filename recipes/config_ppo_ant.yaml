@@ -6,7 +6,7 @@
 variant: ppo-nrt-reward      # ppo | ppo-rm | ppo-nrt-reward | ppo-nrt-rm-reward (the paper's ablation)
 seed: 0                      # torch and env seed
 threads: 1                   # torch intra-op threads (null: torch's default); 1 is the fastest measured here (docs/benchmarks.md)
-compile: true                # torch.compile the loss's forward and backward, and the collector's policy (compiled in the first iteration)
+compile: true                # torch.compile the loss module (its backward is the compiled graph's) and the collector's policy (compiled in the first iteration)
 
 env:
   name: SparseAnt            # SparseAnt | SparseHalfCheetah | SparseHopper | SparseCheetahDMC

@@ -6,7 +6,7 @@
 variant: ppo-nrt-reward      # ppo | ppo-rm | ppo-nrt-reward | ppo-nrt-rm-reward | naive-shaping (+10 per object, Fig. 11)
 seed: 0                      # torch and env seed
 threads: null                # torch intra-op threads (null: torch's default, which the CNN uses)
-compile: false               # torch.compile the loss's forward and backward, and the collector's policy
+compile: false               # torch.compile the loss module (its backward is the compiled graph's) and the collector's policy
 
 env:
   name: MiniworldSign        # MiniworldSign | MiniworldSignWithTrap (needs a display: run under xvfb-run -a)

@@ -6,6 +6,7 @@
 variant: sac-nrt-reward      # sac (sparse reward only) | sac-nrt-reward (reward + translated δ, Eq. 3)
 seed: 0                      # torch and env seed
 threads: 1                   # torch intra-op threads (null: torch's default); 1 is the fastest measured here (docs/benchmarks.md)
+compile: true                # torch.compile the collector's policy (the loss stays eager: compiled, it measured slower; docs/benchmarks.md)
 
 env:
   name: SparseAnt            # SparseAnt | SparseHalfCheetah | SparseHopper | SparseCheetahDMC

@@ -27,6 +27,7 @@ import tqdm
 from torchrl.objectives import SACLoss, SoftUpdate
 from utils_common import (
     RunRecord,
+    compile_enabled,
     evaluate_checkpoint,
     load_config,
     make_collector,
@@ -94,7 +95,7 @@ def main(argv: list[str]) -> dict[str, float]:
     # ---------------------------------------------------------------- collector, logger, schedule
     remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
     collector = make_collector(
-        cfg, make_train_env, train_env, actor,
+        cfg, make_train_env, train_env, actor, compile_policy=compile_enabled(cfg),
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
         init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,  # a resume refills with its policy
     )  # fmt: skip
