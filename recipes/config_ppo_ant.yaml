@@ -48,7 +48,7 @@ optim:
 
 model:
   hidden: [64, 64]           # MLP sizes of actor and critic (tanh)
-  default_scale: 1.0         # the actor's initial scale: a biased softplus with this value at 0 (before the tanh)
+  default_scale: 0.5         # the actor's initial scale: a biased softplus with this value at 0 (before the tanh); why 0.5: docs/results/README.md
 
 eval:
   first: 10240               # frames before the first evaluation (an early readout)
