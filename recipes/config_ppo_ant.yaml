@@ -48,7 +48,7 @@ optim:
 
 model:
   hidden: [64, 64]           # MLP sizes of actor and critic (tanh)
-  default_scale: 0.5         # the actor's initial scale: a biased softplus with this value at 0 (before the tanh); why 0.5: docs/results/README.md
+  default_scale: 1.0         # the actor's initial scale: a biased softplus with this value at 0 (before the tanh)
 
 eval:
   first: 10240               # frames before the first evaluation (an early readout)
@@ -61,3 +61,8 @@ eval:
 checkpoint:
   every: 102400              # frames between checkpoints (0: only at the end)
   resume: null               # path of a checkpoint to resume from
+
+tasks:                       # per-task settings over the ones above, for that env.name (the command line still wins);
+  SparseAnt:                 # why these values: docs/results/README.md (sparse Ant, one factor at a time)
+    model:
+      default_scale: 0.5

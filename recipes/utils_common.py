@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import datetime
 import json
 import os
@@ -33,36 +34,40 @@ SHARED = Path(__file__).resolve().parent / "config_shared.yaml"
 
 
 def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -> Config:
-    """``config_shared.yaml``, the recipe's YAML at ``path`` on top, then ``section.key=value`` overrides.
+    """``config_shared.yaml``, the recipe's YAML at ``path`` on top, its ``tasks`` block for the env, then overrides.
 
     Merged with OmegaConf; values on the command line are read as YAML scalars (``null``, ``1e-3``,
-    ``[64,64]``). The result is in struct mode: reading or setting a key that does not exist raises.
+    ``[64,64]``). A recipe's YAML may hold a ``tasks`` section of per-task settings (``tasks.<env
+    name>.<section>.<key>: value``); those of ``env.name`` (as the overrides set it) are set over the
+    file's values, and the command line's ``section.key=value`` overrides still win. The result is in
+    struct mode: reading or setting a key that does not exist raises.
 
     Raises:
-        SystemExit: naming the override, for an unknown key, a malformed override, a value of another
-            type than the key's (a whole number where a number is expected is fine; ``null`` is allowed
-            everywhere), a variant not in ``variants``, fewer than 1 evaluation episode, or
-            ``eval.only`` without a checkpoint.
+        SystemExit: naming the override (or the file and its ``tasks`` entry), for an unknown key, a
+            malformed override, a value of another type than the key's (a whole number where a number is
+            expected is fine; ``null`` is allowed everywhere), a variant not in ``variants``, fewer than 1
+            evaluation episode, or ``eval.only`` without a checkpoint.
     """
-    cfg = OmegaConf.merge(OmegaConf.load(SHARED), OmegaConf.load(path))
-    OmegaConf.set_struct(cfg, True)
+    base = OmegaConf.merge(OmegaConf.load(SHARED), OmegaConf.load(path))
+    OmegaConf.set_struct(base, True)
+    parsed = []
     for item in overrides:
         if "=" not in item:
             raise SystemExit(f"override {item!r} is not key=value")
         dotted, raw = item.split("=", 1)
-        *parents, leaf = dotted.split(".")
-        node = cfg
-        for depth, part in enumerate(parents):
-            if not isinstance(node.get(part), DictConfig):
-                where = ".".join(parents[:depth]) or "the top level"
-                raise SystemExit(f"override {item!r}: unknown section {part!r} (sections of {where}: {_sections(node)!r})")
-            node = node[part]
-        if leaf not in node:
-            raise SystemExit(f"override {item!r}: unknown key {leaf!r} (known: {sorted(node)!r})")
-        value, old = yaml.safe_load(raw), node[leaf]
-        if not _same_kind(old, value):
-            raise SystemExit(f"override {item!r}: {dotted} takes {_kind(old)}, got {_kind(value)} {value!r}")
-        node[leaf] = value
+        parsed.append((dotted, yaml.safe_load(raw), f"override {item!r}"))
+    cfg = copy.deepcopy(base)
+    for dotted, value, label in parsed:
+        _set(cfg, dotted, value, label)
+    tasks = cfg.get("tasks") or {}
+    name = cfg.env.name if "env" in cfg else None
+    if name in tasks:
+        cfg = copy.deepcopy(base)  # the file, then the task's settings, then the command line
+        task = OmegaConf.to_container(tasks[name])
+        for dotted, value in _dotted(task):
+            _set(cfg, dotted, value, f"{Path(path).name}: tasks.{name}.{dotted}")
+        for dotted, value, label in parsed:
+            _set(cfg, dotted, value, label)
     if cfg.variant not in variants:
         raise SystemExit(f"variant must be one of {tuple(variants)!r}, got {cfg.variant!r}")
     if not isinstance(cfg.eval.episodes, int) or cfg.eval.episodes < 1:
@@ -70,6 +75,33 @@ def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -
     if cfg.eval.get("only") and not cfg.checkpoint.resume:
         raise SystemExit("eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH")
     return cfg
+
+
+def _set(cfg: Config, dotted: str, value: Any, label: str) -> None:
+    """Sets the existing key ``dotted`` of ``cfg`` to ``value``; a ``SystemExit`` starting with ``label`` otherwise."""
+    *parents, leaf = dotted.split(".")
+    node = cfg
+    for depth, part in enumerate(parents):
+        if not isinstance(node.get(part), DictConfig):
+            where = ".".join(parents[:depth]) or "the top level"
+            raise SystemExit(f"{label}: unknown section {part!r} (sections of {where}: {_sections(node)!r})")
+        node = node[part]
+    if leaf not in node:
+        raise SystemExit(f"{label}: unknown key {leaf!r} (known: {sorted(node)!r})")
+    if not _same_kind(node[leaf], value):
+        raise SystemExit(f"{label}: {dotted} takes {_kind(node[leaf])}, got {_kind(value)} {value!r}")
+    node[leaf] = value
+
+
+def _dotted(tree: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """``{"model": {"hidden": [64]}}`` as ``[("model.hidden", [64])]``: the leaves of a nested mapping."""
+    pairs = []
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            pairs.extend(_dotted(value, f"{prefix}{key}."))
+        else:
+            pairs.append((f"{prefix}{key}", value))
+    return pairs
 
 
 def _sections(node: DictConfig) -> list[str]:

@@ -63,3 +63,37 @@ def test_overrides_are_read_as_yaml_and_kept(load):
 def test_bad_overrides_fail_naming_them(load, override, message):
     with pytest.raises(SystemExit, match=message):
         load("ppo_ant", override)
+
+
+def test_a_tasks_block_sets_its_env_s_values_and_the_command_line_still_wins(load):
+    """config_ppo_ant.yaml's tasks.SparseAnt applies to SparseAnt only; an override beats it."""
+    import yaml
+
+    own = yaml.safe_load((RECIPES / "config_ppo_ant.yaml").read_text())
+    task = own["tasks"]["SparseAnt"]["model"]["default_scale"]
+    assert own["model"]["default_scale"] != task  # the block changes something
+    assert load("ppo_ant").model.default_scale == task  # SparseAnt is the default env
+    assert load("ppo_ant", "env.name=SparseHalfCheetah").model.default_scale == own["model"]["default_scale"]
+    assert load("ppo_ant", "model.default_scale=0.7").model.default_scale == 0.7
+    assert load("ppo_ant", "model.default_scale=0.7", "env.name=SparseAnt").model.default_scale == 0.7
+    assert load("ppo_ant", "env.name=SparseHopper", "env.name=SparseAnt").model.default_scale == task
+
+
+@pytest.mark.parametrize(
+    ("block", "message"),
+    [
+        ("model: {default_scal: 0.5}", r"config_x.yaml: tasks.SparseAnt.model.default_scal: unknown key 'default_scal'"),
+        ("modl: {default_scale: 0.5}", r"config_x.yaml: tasks.SparseAnt.modl.default_scale: unknown section 'modl'"),
+        ("model: {hidden: 64}", r"config_x.yaml: tasks.SparseAnt.model.hidden: model.hidden takes a list, got a whole number 64"),
+    ],
+)
+def test_a_bad_tasks_entry_fails_naming_the_file_and_the_entry(monkeypatch, tmp_path, block, message):
+    monkeypatch.syspath_prepend(str(RECIPES))
+    from utils_common import load_config
+
+    text = (RECIPES / "config_ppo_ant.yaml").read_text().split("\ntasks:")[0]
+    path = tmp_path / "config_x.yaml"
+    path.write_text(text + f"\ntasks:\n  SparseAnt: {{{block}}}\n")
+    with pytest.raises(SystemExit, match=message):
+        load_config(path, [], ["ppo-nrt-reward"])
+    assert load_config(path, ["env.name=SparseHopper"], ["ppo-nrt-reward"]).env.name == "SparseHopper"  # other tasks unaffected
