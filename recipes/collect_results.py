@@ -39,11 +39,13 @@ def main() -> None:
     rows.sort(key=lambda r: (r["task"], r["variant"], r["seed"], r["frames"]))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
-    print(f"{len(rows)} rows in {args.out}; curves: {plot_runs([args.out], args.out.parent / 'curves.png')}")
-    print("headline figures:", *plot_headlines(rows, args.out.parent))
+    curves = plot_runs([args.out], args.out.parent / "curves.png")
+    headlines = plot_headlines(rows, args.out.parent)
     if args.out.resolve() == DOCS.resolve() / "results.json":  # the committed results: their tables too
         for path, block in blocks(rows).items():
             path.write_text(replace_block(path.read_text(encoding="utf-8"), block, path), encoding="utf-8")
+    print(f"{len(rows)} rows in {args.out}; curves: {curves}")  # every file is written before anything is printed
+    print("headline figures:", *headlines)
 
 
 if __name__ == "__main__":
