@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import datetime
 import json
 import os
@@ -48,26 +47,23 @@ def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -
             expected is fine; ``null`` is allowed everywhere), a variant not in ``variants``, fewer than 1
             evaluation episode, or ``eval.only`` without a checkpoint.
     """
-    base = OmegaConf.merge(OmegaConf.load(SHARED), OmegaConf.load(path))
-    OmegaConf.set_struct(base, True)
+    cfg = OmegaConf.merge(OmegaConf.load(SHARED), OmegaConf.load(path))
+    OmegaConf.set_struct(cfg, True)
     parsed = []
     for item in overrides:
         if "=" not in item:
             raise SystemExit(f"override {item!r} is not key=value")
         dotted, raw = item.split("=", 1)
         parsed.append((dotted, yaml.safe_load(raw), f"override {item!r}"))
-    cfg = copy.deepcopy(base)
+    # the file, then the task's settings (for env.name as the command line sets it), then the command line
+    name = cfg.env.name if "env" in cfg else None
+    name = next((value for dotted, value, _ in reversed(parsed) if dotted == "env.name"), name)
+    tasks = cfg.get("tasks") or {}
+    if isinstance(name, str) and name in tasks:
+        for dotted, value in _dotted(OmegaConf.to_container(tasks[name])):
+            _set(cfg, dotted, value, f"{Path(path).name}: tasks.{name}.{dotted}")
     for dotted, value, label in parsed:
         _set(cfg, dotted, value, label)
-    tasks = cfg.get("tasks") or {}
-    name = cfg.env.name if "env" in cfg else None
-    if name in tasks:
-        cfg = copy.deepcopy(base)  # the file, then the task's settings, then the command line
-        task = OmegaConf.to_container(tasks[name])
-        for dotted, value in _dotted(task):
-            _set(cfg, dotted, value, f"{Path(path).name}: tasks.{name}.{dotted}")
-        for dotted, value, label in parsed:
-            _set(cfg, dotted, value, label)
     if cfg.variant not in variants:
         raise SystemExit(f"variant must be one of {tuple(variants)!r}, got {cfg.variant!r}")
     if not isinstance(cfg.eval.episodes, int) or cfg.eval.episodes < 1:
@@ -481,11 +477,11 @@ def results_file(run_dir: Path, resumed_at: int | None) -> Path:
     if resumed_at is None:
         path.unlink()
         return path
-    lines = path.read_text(encoding="utf-8").splitlines()
-    kept = [line for line in lines if line.strip() and json.loads(line)["frames"] <= resumed_at]
-    dropped = sum(1 for line in lines if line.strip()) - len(kept)
+    rows = [line for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+    kept = [line for line in rows if json.loads(line)["frames"] <= resumed_at]
+    dropped = len(rows) - len(kept)
     if dropped:
         path.write_text("".join(line + "\n" for line in kept), encoding="utf-8")
-        rows = "row" if dropped == 1 else "rows"
-        print(f"{path.name}: {dropped} {rows} after the checkpoint's {resumed_at} frames dropped (the resumed run plays them again)")
+        noun = "row" if dropped == 1 else "rows"
+        print(f"{path.name}: {dropped} {noun} after the checkpoint's {resumed_at} frames dropped (the resumed run plays them again)")
     return path
