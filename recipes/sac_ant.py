@@ -24,7 +24,6 @@ from pathlib import Path
 
 import torch
 import tqdm
-from torchrl.objectives import SACLoss, SoftUpdate
 from utils_common import (
     RunRecord,
     compile_enabled,
@@ -42,12 +41,13 @@ from utils_ppo import (
     make_target_env,
     maybe_translate,
     observation_stats,
+    policy_key,
     target_machine,
     train_metrics,
     uses_crm,
     uses_translation,
 )
-from utils_sac import SAC_VARIANTS, make_sac_models
+from utils_sac import SAC_VARIANTS, TanhNormalSACLoss, make_sac_models
 
 CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
 
@@ -69,21 +69,20 @@ def main(argv: list[str]) -> dict[str, float]:
     eval_env = make_target_env(cfg, table, stats, cfg.seed + 10_000, num_envs=cfg.eval.episodes)
 
     # ---------------------------------------------------------------- models, loss, optimiser, replay buffer
-    actor, qvalue = make_sac_models(cfg, train_env)
-    loss_module = SACLoss(
-        actor,
-        qvalue,
-        num_qvalue_nets=2,
-        loss_function=cfg.loss.loss_function,
+    actor, actor_net, q_nets = make_sac_models(cfg, train_env)
+    action_space = train_env.full_action_spec_unbatched["action"].space
+    loss_module = TanhNormalSACLoss(  # SACLoss's mathematics (two Q nets, delayed Q targets) on the tensors
+        actor_net,  # the actor's network to (loc, scale), shared with it
+        q_nets,
+        obs_key=policy_key(cfg),
+        low=action_space.low,
+        high=action_space.high,
+        gamma=cfg.loss.gamma,
         alpha_init=cfg.loss.alpha_init,
-        delay_qvalue=True,
-        action_spec=train_env.full_action_spec_unbatched["action"],
+        loss_function=cfg.loss.loss_function,
+        reward_key="reward" if table is None else "shaped_reward",  # NRT: the translated reward; "reward" stays the task's
     )
-    loss_module.make_value_estimator(gamma=cfg.loss.gamma)
-    if table is not None:  # train on the translated reward; "reward" stays the task's for logging
-        loss_module.set_keys(reward="shaped_reward")
-    target_updater = SoftUpdate(loss_module, tau=cfg.loss.tau)
-    optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, fused=True)
+    optim = torch.optim.Adam((p for p in loss_module.parameters() if p.requires_grad), lr=cfg.optim.lr, fused=True)  # not the delayed copies
     buffer = replay_buffer(cfg, target_machine(cfg)[0], table, crm=uses_crm(cfg.variant))  # *-crm: counterfactual rows
     state = {"loss": loss_module, "optim": optim}
     saved_buffer = buffer if cfg.checkpoint.buffer else None
@@ -121,7 +120,7 @@ def main(argv: list[str]) -> dict[str, float]:
                 if cfg.optim.max_grad_norm > 0:
                     torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
                 optim.step()
-                target_updater.step()
+                loss_module.soft_update(cfg.loss.tau)
                 updates += 1
             metrics.update({f"train/{k}": float(v.detach()) for k, v in out.items() if k.startswith("loss_")})
             metrics.update({"train/alpha": float(out["alpha"].detach()), "train/entropy": float(out["entropy"].detach())})

@@ -1,23 +1,36 @@
-"""Models for the SAC recipe: a tanh-normal actor and Q networks on (observation, action).
+"""Models and loss of the SAC recipe: a tanh-normal actor, two Q networks on (observation, action).
 
 ``sac_ant.py`` builds its envs with ``utils_ppo.make_target_env`` (normalised observation, the
 translated reward, the return; the RM state one-hot beside the observation for the ``*-crm``
-variants) and its replay buffer with ``utils_common.replay_buffer``.
+variants) and its replay buffer with ``utils_common.replay_buffer``. The loss is
+:class:`TanhNormalSACLoss`: TorchRL's ``SACLoss`` mathematics on the networks' tensors (why it is
+not ``SACLoss`` itself: ``docs/benchmarks.md``, "SAC: the loss module's own cost").
 """
 
 from __future__ import annotations
 
+import copy
+import math
+
+import torch
+from tensordict import NestedKey, TensorDict, TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.envs import TransformedEnv
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
+from torchrl.objectives.utils import distance_loss
 from utils_ppo import Config, policy_key
 
 SAC_VARIANTS = ("sac", "sac-nrt-reward", "sac-crm", "sac-nrt-crm")
 
 
-def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, ValueOperator]:
-    """A tanh-normal actor (an MLP to loc and scale) and one Q network ``Q(s, a)``; ``SACLoss`` makes the second."""
+def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, nn.Module, nn.ModuleList]:
+    """A tanh-normal actor, its network, and two Q networks ``Q(a, s)``, each initialised on its own.
+
+    The actor's network maps the policy key to ``(loc, scale)`` (the actor draws from
+    ``TanhNormal(loc, scale, low, high)`` of the action spec); each Q network is an MLP on the action
+    and the policy key (concatenated in that order).
+    """
     key = policy_key(cfg)  # the observation, or with the RM state one-hot (the *-crm variants)
     n_obs = env.observation_spec[key].shape[-1]
     action_spec = env.full_action_spec_unbatched["action"]
@@ -35,6 +48,124 @@ def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActo
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
         return_log_prob=False,
     )
-    q_net = MLP(in_features=n_obs + n_act, out_features=1, num_cells=hidden, activation_class=nn.ReLU)
-    qvalue = ValueOperator(q_net, in_keys=["action", key])  # the MLP concatenates its inputs
-    return actor, qvalue
+    q_nets = nn.ModuleList(
+        MLP(in_features=n_obs + n_act, out_features=1, num_cells=hidden, activation_class=nn.ReLU) for _ in range(2)
+    )
+    return actor, actor_net, q_nets
+
+
+class TanhNormalSACLoss(nn.Module):
+    """SAC with two Q networks, their delayed copies and a learnt temperature, on the networks' tensors.
+
+    The losses of TorchRL's ``SACLoss(actor, qvalue, num_qvalue_nets=2, delay_qvalue=True)`` (SAC v2,
+    TD(0) targets) for a :class:`~torchrl.modules.ProbabilisticActor` whose distribution is
+    ``TanhNormal(loc, scale, low, high)``: the batch is read by key, the networks are called on its
+    tensors, and the actions are drawn from TorchRL's ``TanhNormal`` in ``SACLoss``'s order (the next
+    actions for the target first, then the actor's), so on the same parameters and generator state
+    the two give the same losses and gradients (``tests/test_sac_loss.py``). Per batch row:
+
+    * ``loss_qvalue``: ``sum_k d(Q_k(s, a), y)``, ``y = r + gamma (1 - terminated) (min_k Q'_k(s', a') -
+      alpha log pi(a'|s'))``, ``a' ~ pi(.|s')``, ``Q'`` the delayed copies, ``d`` TorchRL's
+      ``distance_loss`` of ``loss_function``;
+    * ``loss_actor``: ``alpha log pi(a~|s) - min_k Q_k(s, a~)``, ``a~ ~ pi(.|s)`` reparametrised, the Q
+      networks' parameters not trained by it;
+    * ``loss_alpha``: ``-log(alpha) (log pi(a~|s) + target_entropy)``, ``target_entropy = -dim(a)``;
+
+    each averaged over the batch; ``alpha`` and ``entropy`` (``-mean log pi(a~|s)``) beside them.
+
+    Args:
+        actor_net: the module from the policy key to ``(loc, scale)`` (the actor's, shared with it).
+        q_nets: the Q networks, each called as ``q(action, observation)``; their delayed copies are made here.
+        obs_key: the policy key.
+        low: the action's lower bound (the actor's ``TanhNormal``'s ``low``).
+        high: the action's upper bound.
+        gamma: the discount.
+        alpha_init: the initial temperature.
+        loss_function: ``distance_loss``'s name (``"l2"``, ``"smooth_l1"``, ``"l1"``).
+        reward_key: the reward the targets use, under ``"next"``.
+
+    Examples:
+        >>> import torch
+        >>> from torch import nn
+        >>> from tensordict import TensorDict
+        >>> from tensordict.nn import NormalParamExtractor
+        >>> actor_net = nn.Sequential(nn.Linear(3, 4), NormalParamExtractor())
+        >>> q_nets = nn.ModuleList(nn.Bilinear(2, 3, 1) for _ in range(2))
+        >>> loss = TanhNormalSACLoss(actor_net, q_nets, obs_key="observation", low=-torch.ones(2), high=torch.ones(2), gamma=0.99)
+        >>> batch = TensorDict({"observation": torch.randn(5, 3), "action": torch.rand(5, 2) * 2 - 1,
+        ...     "next": {"observation": torch.randn(5, 3), "reward": torch.randn(5, 1),
+        ...              "terminated": torch.zeros(5, 1, dtype=torch.bool)}}, [5])
+        >>> out = loss(batch)
+        >>> sorted(out.keys()), out["alpha"].item()
+        (['alpha', 'entropy', 'loss_actor', 'loss_alpha', 'loss_qvalue'], 1.0)
+        >>> loss.soft_update(tau=0.005)
+    """
+
+    def __init__(
+        self,
+        actor_net: nn.Module,
+        q_nets: nn.ModuleList,
+        *,
+        obs_key: NestedKey,
+        low: torch.Tensor,
+        high: torch.Tensor,
+        gamma: float,
+        alpha_init: float = 1.0,
+        loss_function: str = "l2",
+        reward_key: NestedKey = "reward",
+    ) -> None:
+        super().__init__()
+        self.actor_net = actor_net
+        self.q_nets = q_nets
+        self.target_q_nets = copy.deepcopy(q_nets).requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(alpha_init)))
+        self.register_buffer("low", low.clone())
+        self.register_buffer("high", high.clone())
+        self.target_entropy = -float(low.numel())
+        self.obs_key, self.reward_key = obs_key, reward_key
+        self.gamma, self.loss_function = gamma, loss_function
+
+    def _sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc, scale = self.actor_net(obs)
+        return TanhNormal(loc, scale, low=self.low, high=self.high).rsample_and_log_prob()
+
+    def _q_values(self, nets: nn.ModuleList, action: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        return torch.stack([net(action, obs).squeeze(-1) for net in nets])  # [num_nets, *batch]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """The losses on a batch with the policy key, ``action`` and ``next`` (policy key, reward, terminated)."""
+        obs, action = tensordict.get(self.obs_key), tensordict.get("action")
+        next_obs = tensordict.get(("next", self.obs_key))
+        reward = tensordict.get(("next", self.reward_key)).squeeze(-1)
+        not_terminated = 1.0 - tensordict.get(("next", "terminated")).squeeze(-1).float()
+        alpha = self.log_alpha.detach().exp()
+        with torch.no_grad():
+            next_action, next_log_prob = self._sample(next_obs)
+            next_value = (self._q_values(self.target_q_nets, next_action, next_obs) - alpha * next_log_prob).min(0)[0]
+            target = reward + self.gamma * not_terminated * next_value
+        q = self._q_values(self.q_nets, action, obs)
+        loss_qvalue = distance_loss(q, target.expand_as(q), loss_function=self.loss_function).sum(0).mean()
+        new_action, log_prob = self._sample(obs)
+        self.q_nets.requires_grad_(False)  # the actor's loss trains the actor only
+        try:
+            min_q = self._q_values(self.q_nets, new_action, obs).min(0)[0]
+        finally:
+            self.q_nets.requires_grad_(True)
+        loss_actor = (alpha * log_prob - min_q).mean()
+        loss_alpha = (-self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+        return TensorDict(
+            {
+                "loss_actor": loss_actor,
+                "loss_qvalue": loss_qvalue,
+                "loss_alpha": loss_alpha,
+                "alpha": alpha,
+                "entropy": -log_prob.detach().mean(),
+            },
+            batch_size=[],
+        )
+
+    @torch.no_grad()
+    def soft_update(self, tau: float) -> None:
+        """Moves each delayed Q parameter a fraction ``tau`` towards its network's (Polyak averaging)."""
+        for target, param in zip(self.target_q_nets.parameters(), self.q_nets.parameters(), strict=True):
+            target.lerp_(param, tau)

@@ -1,0 +1,137 @@
+"""The SAC recipe's loss (recipes/utils_sac.TanhNormalSACLoss) against TorchRL's SACLoss: same losses, same gradients."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import SACLoss
+
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+N_OBS, N_ACT, BATCH = 5, 3, 32
+
+
+@pytest.fixture
+def utils_sac(monkeypatch):
+    monkeypatch.syspath_prepend(str(RECIPES))
+    import utils_sac
+
+    return utils_sac
+
+
+def make_pair(utils_sac, loss_function: str, low: torch.Tensor, high: torch.Tensor, gamma: float = 0.9):
+    """TorchRL's SACLoss and the recipe's loss on one actor, the recipe's Q nets holding SACLoss's parameters."""
+    torch.manual_seed(0)
+    actor_net = nn.Sequential(MLP(in_features=N_OBS, out_features=2 * N_ACT, num_cells=[16]), NormalParamExtractor())
+    spec = Bounded(low, high, shape=(N_ACT,))
+    actor = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=["observation"], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"], spec=spec, distribution_class=TanhNormal,
+        distribution_kwargs={"low": low, "high": high},
+    )  # fmt: skip
+    qvalue = ValueOperator(MLP(in_features=N_OBS + N_ACT, out_features=1, num_cells=[16]), in_keys=["action", "observation"])
+    reference = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function=loss_function, delay_qvalue=True, action_spec=spec)
+    reference.make_value_estimator(gamma=gamma)
+    q_nets = nn.ModuleList(MLP(in_features=N_OBS + N_ACT, out_features=1, num_cells=[16]) for _ in range(2))
+    loss = utils_sac.TanhNormalSACLoss(
+        actor_net, q_nets, obs_key="observation", low=low, high=high, gamma=gamma, loss_function=loss_function
+    )
+    with torch.no_grad():
+        for k in range(2):
+            TensorDict.from_module(loss.q_nets[k]).data.copy_(reference.qvalue_network_params[k]["module"].data)
+            # distinct delayed parameters, so that the targets' use of them is checked too
+            reference.target_qvalue_network_params[k]["module"].data.mul_(0.5)
+            TensorDict.from_module(loss.target_q_nets[k]).data.copy_(reference.target_qvalue_network_params[k]["module"].data)
+        reference.log_alpha.data.fill_(-0.7)
+        loss.log_alpha.data.fill_(-0.7)
+    return reference, loss, actor_net
+
+
+def make_batch(low: torch.Tensor, high: torch.Tensor) -> TensorDict:
+    gen = torch.Generator().manual_seed(1)
+    terminated = torch.rand(BATCH, 1, generator=gen) < 0.3
+    action = low + (high - low) * torch.rand(BATCH, N_ACT, generator=gen)
+    return TensorDict(
+        {
+            "observation": torch.randn(BATCH, N_OBS, generator=gen),
+            "action": action,
+            "next": {
+                "observation": torch.randn(BATCH, N_OBS, generator=gen),
+                "reward": torch.randn(BATCH, 1, generator=gen) * 10,
+                "terminated": terminated,
+                "done": terminated,
+            },
+        },
+        [BATCH],
+    )
+
+
+def grads(module_params: list[torch.Tensor]) -> list[torch.Tensor]:
+    return [p.grad.clone() for p in module_params]
+
+
+@pytest.mark.parametrize("loss_function", ["l2", "smooth_l1"])
+@pytest.mark.parametrize("bounds", [(-1.0, 1.0), (-0.4, 2.0)])
+def test_losses_and_gradients_equal_torchrl_sacloss(utils_sac, loss_function, bounds):
+    low, high = torch.full((N_ACT,), bounds[0]), torch.full((N_ACT,), bounds[1])
+    reference, loss, actor_net = make_pair(utils_sac, loss_function, low, high)
+    batch = make_batch(low, high)
+
+    torch.manual_seed(7)  # both draw the next actions first, then the actor's
+    ref = reference(batch.clone())
+    (ref["loss_actor"] + ref["loss_qvalue"] + ref["loss_alpha"]).backward()
+    ref_actor = grads(list(actor_net.parameters()))
+    q_params = reference.qvalue_network_params["module"]  # leaves of shape [2, ...], one row per Q net
+    ref_q = [{key: q_params.get(key).grad[k].clone() for key in q_params.keys(True, True)} for k in range(2)]
+    ref_alpha = reference.log_alpha.grad.clone()
+    actor_net.zero_grad()
+
+    torch.manual_seed(7)
+    out = loss(batch.clone())
+    (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+
+    for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+        torch.testing.assert_close(out[key], ref[key], rtol=1e-5, atol=1e-6, msg=key)
+    for got, want in zip(grads(list(actor_net.parameters())), ref_actor, strict=True):
+        torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-6)
+    for k in range(2):
+        mine = TensorDict.from_module(loss.q_nets[k])
+        assert set(mine.keys(True, True)) == set(ref_q[k])
+        for key, want in ref_q[k].items():
+            torch.testing.assert_close(mine.get(key).grad, want, rtol=1e-4, atol=1e-6, msg=str(key))
+    torch.testing.assert_close(loss.log_alpha.grad, ref_alpha)
+    assert all(p.grad is None for p in loss.target_q_nets.parameters())
+
+
+def test_terminated_rows_do_not_bootstrap(utils_sac):
+    low, high = -torch.ones(N_ACT), torch.ones(N_ACT)
+    _, loss, _ = make_pair(utils_sac, "l2", low, high)
+    batch = make_batch(low, high)
+    batch["next", "terminated"][:] = True
+    with torch.no_grad():
+        loss.q_nets.apply(lambda m: isinstance(m, nn.Linear) and (m.weight.zero_(), m.bias.zero_()))
+        out = loss(batch)
+    # Q = 0 everywhere and y = r: the Q loss is twice the mean squared reward
+    torch.testing.assert_close(out["loss_qvalue"], 2 * batch["next", "reward"].pow(2).mean())
+
+
+def test_soft_update_is_polyak_averaging(utils_sac):
+    low, high = -torch.ones(N_ACT), torch.ones(N_ACT)
+    _, loss, _ = make_pair(utils_sac, "l2", low, high)
+    before = [p.clone() for p in loss.target_q_nets.parameters()]
+    loss.soft_update(tau=0.25)
+    for new, old, param in zip(loss.target_q_nets.parameters(), before, loss.q_nets.parameters(), strict=True):
+        torch.testing.assert_close(new, 0.75 * old + 0.25 * param)
+
+
+def test_docstring_examples_run(utils_sac):
+    import doctest
+
+    result = doctest.testmod(utils_sac, optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
