@@ -36,7 +36,7 @@ loss:
   gamma: 0.99                # agent discount
   loss_function: l2          # Q loss: l2 | smooth_l1
   alpha_init: 1.0            # initial entropy temperature (learned, target entropy -dim(A))
-  tau: 0.005                 # soft target update rate (SoftUpdate)
+  tau: 0.005                 # soft update rate of the delayed Q networks (Polyak averaging)
   utd_ratio: 1.0             # gradient steps per collected frame
 
 optim:
