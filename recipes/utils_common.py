@@ -360,7 +360,8 @@ def make_collector(
     ``local``: a ``Collector`` on ``env``, or a ``MultiSyncCollector`` of ``collector.num_workers``
     envs from ``make_env``, seeded ``seed``, ``seed + 1``, ... by TorchRL's ``set_seed`` (one seed
     per env copy, so no two workers replay the same resets); ``compile_policy`` runs the policy
-    through ``torch.compile`` there. ``ray``: TorchRL's ``RayCollector`` with ``num_workers`` remote
+    through ``torch.compile`` there; both trust the policy (``trust_policy``), the one-process
+    collector writes no trajectory ids. ``ray``: TorchRL's ``RayCollector`` with ``num_workers`` remote
     collectors, each building its env (transforms included) from ``make_env``; batches are
     ``[num_workers, frames_per_batch / num_workers]``.
     """
@@ -370,11 +371,13 @@ def make_collector(
         raise SystemExit(f"collector.backend must be 'local' or 'ray', got {cfg.collector.backend!r}")
     if compile_policy:
         kwargs["compile_policy"] = True
+    kwargs["trust_policy"] = True  # the recipes' policies match the env's specs: no per-step output checks
     if cfg.collector.num_workers > 1:
         collector = WorkerCollector([make_env] * cfg.collector.num_workers, policy, **kwargs)
         collector.set_seed(cfg.seed)
         return collector
-    return Collector(env, policy, auto_register_policy_transforms=False, **kwargs)
+    # no ("collector", "traj_ids"): nothing reads them (MultiSyncCollector has no such switch)
+    return Collector(env, policy, auto_register_policy_transforms=False, track_traj_ids=False, **kwargs)
 
 
 def copies_per_worker(cfg: Config) -> int:
