@@ -5,8 +5,8 @@ translated reward, the fixed observation normalisation), the policy its compiled
 fresh ``Collector`` over the same env and policy:
 
 * ``default``: TorchRL's defaults (the policy's outputs checked, trajectory ids tracked);
-* ``recipe``: what ``utils_common.make_collector`` passes: ``trust_policy=True`` and
-  ``track_traj_ids=False``.
+* ``recipe``: ``utils_common.make_collector``'s collector (``trust_policy=True``,
+  ``track_traj_ids=False``).
 
 Each arm collects ``--warmup`` batches (compilation included), then ``--batches`` timed ones; the
 best batch gives its frames/s. The arms run in the order given, twice (``a b a b``), so a drift of
@@ -30,11 +30,10 @@ from torchrl.collectors import Collector
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "recipes"))
 
-from utils_common import load_config  # noqa: E402
-from utils_ppo import make_models, make_target_env, maybe_translate, observation_stats  # noqa: E402
+from utils_common import load_config, make_collector  # noqa: E402
+from utils_ppo import VARIANTS, make_models, make_target_env, maybe_translate, observation_stats  # noqa: E402
 
-ARMS = {"default": {}, "recipe": {"trust_policy": True, "track_traj_ids": False}}
-PPO_VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
+ARMS = ("default", "recipe")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -47,16 +46,21 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     overrides = [f"env.name={args.task}", f"env.num_envs={args.num_envs}", "collector.num_workers=1"]
-    cfg = load_config(ROOT / "recipes" / "config_ppo_ant.yaml", overrides, PPO_VARIANTS)
+    cfg = load_config(ROOT / "recipes" / "config_ppo_ant.yaml", overrides, VARIANTS)
     env = make_target_env(cfg, maybe_translate(cfg, True), observation_stats(cfg, cfg.seed), cfg.seed)
     actor, _ = make_models(cfg, env)
     print(f"{args.task}, {args.num_envs} copies, batches of {args.frames_per_batch} frames, one thread")
     print("| arm | frames/s (best batch) |\n|---|---:|")
     for name in [*ARMS, *ARMS]:
-        collector = Collector(
-            env, actor, frames_per_batch=args.frames_per_batch, total_frames=-1,
-            auto_register_policy_transforms=False, compile_policy=True, **ARMS[name],
-        )  # fmt: skip
+        if name == "recipe":  # the recipes' own collector (one process: collector.num_workers=1)
+            collector = make_collector(
+                cfg, None, env, actor, compile_policy=True, frames_per_batch=args.frames_per_batch, total_frames=-1
+            )
+        else:
+            collector = Collector(
+                env, actor, frames_per_batch=args.frames_per_batch, total_frames=-1,
+                auto_register_policy_transforms=False, compile_policy=True,
+            )  # fmt: skip
         batches = iter(collector)
         for _ in range(args.warmup):
             next(batches)
