@@ -34,7 +34,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import torch
 from torchrl.modules import ValueOperator
@@ -49,10 +49,14 @@ from utils_sac import SAC_VARIANTS, TanhNormalSACLoss, make_sac_models  # noqa: 
 
 
 def make_step(
-    actor: torch.nn.Module, qvalue: torch.nn.Module, env: Any, batch: Any, *, fused: bool, compile: bool | str,
-    vmap: bool = True,
+    actor: torch.nn.Module, qvalue: torch.nn.Module, env: Any, batch: Any, *, fused: bool,
+    compile: Literal["off", "step", "loss"] = "off", vmap: bool = True,
 ) -> Callable[[], None]:
-    """One arm's gradient step on ``batch`` (its own loss module and optimiser over the shared networks)."""
+    """One arm's gradient step on ``batch`` (its own loss module and optimiser over the shared networks).
+
+    ``compile``: ``"step"`` compiles the loss's forward and backward as one function, ``"loss"`` the
+    loss module's forward only (the backward eager), ``"off"`` neither.
+    """
     loss = SACLoss(
         actor, qvalue, num_qvalue_nets=2, loss_function="l2", delay_qvalue=True,
         action_spec=env.full_action_spec_unbatched["action"], deactivate_vmap=not vmap,
@@ -61,20 +65,15 @@ def make_step(
     optim = torch.optim.Adam(loss.parameters(), lr=3e-4, fused=fused)
     target = SoftUpdate(loss, tau=0.005)
 
+    # "loss": the loss module's forward compiled, the backward eager (as make_update does for PPO)
+    loss_call = torch.compile(loss) if compile == "loss" else loss
+
     def forward_backward(data):
-        out = loss(data)
+        out = loss_call(data)
         (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
         return out.detach()
 
-    if compile == "loss":  # the loss module's forward compiled, the backward eager (as make_update does for PPO)
-        compiled_loss = torch.compile(loss)
-
-        def forward_backward(data):
-            out = compiled_loss(data)
-            (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
-            return out.detach()
-
-    run = torch.compile(forward_backward) if compile is True else forward_backward
+    run = torch.compile(forward_backward) if compile == "step" else forward_backward
 
     def step() -> None:
         optim.zero_grad(set_to_none=True)
@@ -89,7 +88,7 @@ def make_recipe_step(actor_net: torch.nn.Module, q_nets: torch.nn.ModuleList, en
     """The recipe's step: :class:`utils_sac.TanhNormalSACLoss` (SACLoss's mathematics on the tensors), fused Adam."""
     space = env.full_action_spec_unbatched["action"].space
     loss = TanhNormalSACLoss(actor_net, q_nets, obs_key="observation", low=space.low, high=space.high, gamma=0.99)
-    optim = torch.optim.Adam((p for p in loss.parameters() if p.requires_grad), lr=3e-4, fused=True)
+    optim = torch.optim.Adam(loss.trainable_parameters(), lr=3e-4, fused=True)
 
     def step() -> None:
         optim.zero_grad(set_to_none=True)
@@ -169,11 +168,11 @@ def main(argv: list[str] | None = None) -> None:
     data = env.rollout(300, break_when_any_done=False)
     batch = data[torch.randint(0, data.shape[0], (256,))].clone()
     arms = {
-        "default": make_step(actor, qvalue, env, batch, fused=False, compile=False),
-        "fused": make_step(actor, qvalue, env, batch, fused=True, compile=False),
-        "compiled": make_step(actor, qvalue, env, batch, fused=True, compile=True),
+        "default": make_step(actor, qvalue, env, batch, fused=False),
+        "fused": make_step(actor, qvalue, env, batch, fused=True),
+        "compiled": make_step(actor, qvalue, env, batch, fused=True, compile="step"),
         "compiled-loss": make_step(actor, qvalue, env, batch, fused=True, compile="loss"),
-        "no-vmap": make_step(actor, qvalue, env, batch, fused=True, compile=False, vmap=False),
+        "no-vmap": make_step(actor, qvalue, env, batch, fused=True, vmap=False),
         "recipe": make_recipe_step(actor_net, q_nets, env, batch),
         "plain-torch": make_plain_step(n_obs, env.full_action_spec_unbatched["action"].shape[-1], batch),
     }

@@ -82,7 +82,7 @@ def main(argv: list[str]) -> dict[str, float]:
         loss_function=cfg.loss.loss_function,
         reward_key="reward" if table is None else "shaped_reward",  # NRT: the translated reward; "reward" stays the task's
     )
-    optim = torch.optim.Adam((p for p in loss_module.parameters() if p.requires_grad), lr=cfg.optim.lr, fused=True)  # not the delayed copies
+    optim = torch.optim.Adam(loss_module.trainable_parameters(), lr=cfg.optim.lr, fused=True)
     buffer = replay_buffer(cfg, target_machine(cfg)[0], table, crm=uses_crm(cfg.variant))  # *-crm: counterfactual rows
     state = {"loss": loss_module, "optim": optim}
     saved_buffer = buffer if cfg.checkpoint.buffer else None
@@ -118,7 +118,7 @@ def main(argv: list[str]) -> dict[str, float]:
                 optim.zero_grad()
                 loss.backward()
                 if cfg.optim.max_grad_norm > 0:
-                    torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.optim.max_grad_norm)
+                    torch.nn.utils.clip_grad_norm_(loss_module.trainable_parameters(), cfg.optim.max_grad_norm)
                 optim.step()
                 loss_module.soft_update(cfg.loss.tau)
                 updates += 1

@@ -98,6 +98,8 @@ class TanhNormalSACLoss(nn.Module):
         >>> out = loss(batch)
         >>> sorted(out.keys()), out["alpha"].item()
         (['alpha', 'entropy', 'loss_actor', 'loss_alpha', 'loss_qvalue'], 1.0)
+        >>> len(loss.trainable_parameters()) == len(list(loss.parameters())) - 4  # not the 2 x 2 delayed Q tensors
+        True
         >>> loss.soft_update(tau=0.005)
     """
 
@@ -163,6 +165,10 @@ class TanhNormalSACLoss(nn.Module):
             },
             batch_size=[],
         )
+
+    def trainable_parameters(self) -> list[nn.Parameter]:
+        """The parameters the optimiser trains: the actor's, the Q networks', the temperature (not the delayed copies)."""
+        return [*self.actor_net.parameters(), *self.q_nets.parameters(), self.log_alpha]
 
     @torch.no_grad()
     def soft_update(self, tau: float) -> None:
