@@ -60,12 +60,15 @@ def test_table_and_clauses_agree_with_reference_on_random_machines(rm, seed):
     gen = torch.Generator().manual_seed(seed)
     u = torch.randint(len(rm.states), (64,), generator=gen)
     labels = torch.rand(64, len(rm.propositions), generator=gen) < 0.5
-    table = CompiledRewardMachine(rm).step(u, labels)
-    clauses = CompiledRewardMachine(rm, max_table_bits=-1).step(u, labels)
+    table_rm, clause_rm = CompiledRewardMachine(rm), CompiledRewardMachine(rm, max_table_bits=-1)
+    table, clauses = table_rm.step(u, labels), clause_rm.step(u, labels)
     ref = ReferenceStepper(rm)
     want = [ref.step(ui, frozenset(p for p, on in zip(rm.propositions, row) if on)) for ui, row in zip(u.tolist(), labels.tolist())]
     assert list(zip(table[0].tolist(), table[1].tolist())) == want
     assert list(zip(clauses[0].tolist(), clauses[1].tolist())) == want
+    next_states = [w[0] for w in want]  # next_state alone: the states of step, in both modes and through the machine
+    assert table_rm.next_state(u, labels).tolist() == clause_rm.next_state(u, labels).tolist() == next_states
+    assert rm.next_state(u, labels).tolist() == next_states
 
 
 def test_any_batch_shape(cheetah_rm):

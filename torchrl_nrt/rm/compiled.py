@@ -153,9 +153,13 @@ class CompiledRewardMachine(nn.Module):
             return labels.to(torch.int32) @ self.powers_int32
         return (labels.to(torch.float32) @ self.powers_float).to(torch.int64)
 
-    def _table_step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _table_entry(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """The packed ``next << transition_bits | transition`` entries of ``flat_step`` for ``u`` on ``labels``."""
         index = torch.add(self.label_bits(labels), u, alpha=2**self.num_props)  # int64, as u
-        packed = torch.take(self.flat_step, index)
+        return torch.take(self.flat_step, index)
+
+    def _table_step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        packed = self._table_entry(u, labels)
         return packed >> self.transition_bits, packed & self._transition_mask
 
     def transition(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -181,6 +185,13 @@ class CompiledRewardMachine(nn.Module):
             return self._table_step(u, labels)
         transition = self.transition(u, labels)
         return self.transition_target[transition], transition
+
+    def next_state(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """The next state indices of :meth:`step` alone (in table mode without decoding the transition ids)."""
+        if self.mode == "table":
+            self.check_labels(u, labels)
+            return self._table_entry(u, labels) >> self.transition_bits
+        return self.transition_target[self.transition(u, labels)]
 
     def fused_step(self) -> Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
         """:meth:`step` through ``torch.compile``: one fused kernel per batch shape, compiled on first use.

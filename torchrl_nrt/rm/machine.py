@@ -392,10 +392,9 @@ class RewardMachine:
 
         The returned module is shared; ask for another device rather than moving it with ``.to``.
         """
-        device = torch.device(device if device is not None else "cpu")
-        key = (device, max_table_bits)
+        key = (device if isinstance(device, torch.device) else torch.device(device or "cpu"), max_table_bits)
         if key not in self._compiled:
-            self._compiled[key] = CompiledRewardMachine(self, max_table_bits=max_table_bits).to(device)
+            self._compiled[key] = CompiledRewardMachine(self, max_table_bits=max_table_bits).to(key[0])
         return self._compiled[key]
 
     def step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -407,7 +406,7 @@ class RewardMachine:
 
     def next_state(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         """Next state indices for state indices ``u`` and bool labels ``[*u.shape, len(propositions)]``."""
-        return self.step(u, labels)[0]
+        return self.compile(labels.device).next_state(u, labels)
 
     def transition_reward(
         self, transition: torch.Tensor, control: torch.Tensor | None = None, forward: torch.Tensor | None = None
