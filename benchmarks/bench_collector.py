@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "recipes"))
 
 from utils_common import load_config, make_collector  # noqa: E402
-from utils_ppo import VARIANTS, make_models, make_target_env, maybe_translate, observation_stats  # noqa: E402
+from utils_ppo import make_models, make_target_env, maybe_translate, observation_stats  # noqa: E402
+from variants import PPO_VARIANTS  # noqa: E402
 
 ARMS = ("default", "recipe")
 
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     overrides = [f"env.name={args.task}", f"env.num_envs={args.num_envs}", "collector.num_workers=1"]
-    cfg = load_config(ROOT / "recipes" / "config_ppo_ant.yaml", overrides, VARIANTS)
+    cfg = load_config(ROOT / "recipes" / "config_ppo_ant.yaml", overrides, PPO_VARIANTS)
     env = make_target_env(cfg, maybe_translate(cfg, True), observation_stats(cfg, cfg.seed), cfg.seed)
     actor, _ = make_models(cfg, env)
     print(f"{args.task}, {args.num_envs} copies, batches of {args.frames_per_batch} frames, one thread")

@@ -45,7 +45,8 @@ sys.path.insert(0, str(ROOT / "recipes"))
 
 from utils_common import load_config  # noqa: E402
 from utils_ppo import make_target_env  # noqa: E402
-from utils_sac import SAC_VARIANTS, TanhNormalSACLoss, make_sac_models  # noqa: E402
+from utils_sac import TanhNormalSACLoss, make_sac_models  # noqa: E402
+from variants import SAC_VARIANTS  # noqa: E402
 
 
 def make_step(

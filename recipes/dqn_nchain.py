@@ -36,8 +36,9 @@ from utils_common import (
     resume,
     setup_torch,
 )
-from utils_dqn import DQN_VARIANTS, evaluate_batched, make_nchain_env, make_qvalue_actor, make_replay_buffer
+from utils_dqn import evaluate_batched, make_nchain_env, make_qvalue_actor, make_replay_buffer
 from utils_ppo import accepting_indices, maybe_translate, target_machine, train_metrics, uses_translation
+from variants import DQN_VARIANTS
 
 CONFIG = Path(__file__).resolve().parent / "config_dqn_nchain.yaml"
 

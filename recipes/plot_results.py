@@ -29,16 +29,14 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
+from variants import FAMILIES
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 
 #: the paper's variants, by algorithm family, in legend order (shipped defaults: rows without a tag)
-HEADLINE_VARIANTS: dict[str, tuple[str, ...]] = {
-    "PPO": ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward"),
-    "SAC": ("sac", "sac-crm", "sac-nrt-reward", "sac-nrt-crm"),
-    "DQN": ("dqn", "dqn-crm", "dqn-nrt-reward", "dqn-nrt-crm"),
-}
+HEADLINE_VARIANTS: dict[str, tuple[str, ...]] = FAMILIES
 
 #: one colour per variant, the same in every figure: baselines grey/blue, translated rewards orange/red
 COLOURS: dict[str, str] = {

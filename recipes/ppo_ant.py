@@ -34,7 +34,6 @@ from utils_common import (
     setup_torch,
 )
 from utils_ppo import (
-    VARIANTS,
     accepting_indices,
     evaluation,
     make_models,
@@ -48,12 +47,13 @@ from utils_ppo import (
     train_metrics,
     uses_translation,
 )
+from variants import PPO_VARIANTS
 
 CONFIG = Path(__file__).resolve().parent / "config_ppo_ant.yaml"
 
 
 def main(argv: list[str]) -> dict[str, float]:
-    cfg = load_config(CONFIG, argv, VARIANTS)
+    cfg = load_config(CONFIG, argv, PPO_VARIANTS)
     setup_torch(cfg)
     exp_name, run_dir = make_run_dir(cfg)
 

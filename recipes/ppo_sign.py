@@ -47,13 +47,14 @@ from utils_ppo import (
     train_metrics,
     uses_translation,
 )
-from utils_sign import VARIANTS, make_sign_env, make_sign_models
+from utils_sign import make_sign_env, make_sign_models
+from variants import SIGN_VARIANTS
 
 CONFIG = Path(__file__).resolve().parent / "config_ppo_sign.yaml"
 
 
 def main(argv: list[str]) -> dict[str, float]:
-    cfg = load_config(CONFIG, argv, VARIANTS)
+    cfg = load_config(CONFIG, argv, SIGN_VARIANTS)
     setup_torch(cfg)
     exp_name, run_dir = make_run_dir(cfg)
 

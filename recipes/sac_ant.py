@@ -47,7 +47,8 @@ from utils_ppo import (
     uses_crm,
     uses_translation,
 )
-from utils_sac import SAC_VARIANTS, TanhNormalSACLoss, make_sac_models
+from utils_sac import TanhNormalSACLoss, make_sac_models
+from variants import SAC_VARIANTS
 
 CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
 

@@ -20,9 +20,6 @@ from utils_ppo import target_machine, uses_crm
 from torchrl_nrt.envs import make_stacked_env
 from torchrl_nrt.rm.reward_table import RewardTable
 
-DQN_VARIANTS = ("dqn", "dqn-nrt-reward", "dqn-crm", "dqn-nrt-crm")
-
-
 # ---------------------------------------------------------------------------------------- DQN on NChain
 
 

@@ -35,7 +35,6 @@ from torchrl_nrt.rm.reward_table import RewardTable
 from torchrl_nrt.translation import match, translate
 from torchrl_nrt.translation.artifact import SourceArtifact
 
-VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward")
 OBS_CLIP = 10.0  # the standardised observation is clipped to +-OBS_CLIP (as SB3's VecNormalize and CleanRL do)
 
 

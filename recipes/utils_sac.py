@@ -21,8 +21,6 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives.utils import distance_loss
 from utils_ppo import Config, policy_key
 
-SAC_VARIANTS = ("sac", "sac-nrt-reward", "sac-crm", "sac-nrt-crm")
-
 
 def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, nn.Module, nn.ModuleList]:
     """A tanh-normal actor, its network, and two Q networks ``Q(a, s)``, each initialised on its own.

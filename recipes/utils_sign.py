@@ -16,8 +16,6 @@ from utils_ppo import target_machine, uses_rm_observation
 from torchrl_nrt.envs import make_stacked_env
 from torchrl_nrt.rm.reward_table import RewardTable
 
-VARIANTS = ("ppo", "ppo-rm", "ppo-nrt-reward", "ppo-nrt-rm-reward", "naive-shaping")
-
 
 def make_sign_env(cfg: Config, table: RewardTable | None, seed: int) -> TransformedEnv:
     """MiniworldSign(WithTrap) with the RM stack, the image as a float ``[3, H, W]`` tensor and the variant's extras."""

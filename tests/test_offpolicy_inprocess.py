@@ -63,7 +63,8 @@ def test_dqn_nchain_main_in_process(recipes, tmp_path):
 def test_dqn_nchain_with_counterfactual_experiences(recipes, tmp_path, variant):
     import dqn_nchain
     from utils_common import load_config
-    from utils_dqn import DQN_VARIANTS, make_replay_buffer
+    from utils_dqn import make_replay_buffer
+    from variants import DQN_VARIANTS
 
     from torchrl_nrt.replay import CounterfactualReplayBuffer
 

@@ -19,7 +19,8 @@ def recipes(monkeypatch):
 def test_batched_evaluation_scores_each_copy_as_its_single_env(recipes):
     """N copies of seed s play the episodes the single envs of seeds s..s+N-1 play, one each."""
     from utils_common import load_config
-    from utils_ppo import VARIANTS, accepting_indices, evaluate, make_models, make_target_env
+    from utils_ppo import accepting_indices, evaluate, make_models, make_target_env
+    from variants import PPO_VARIANTS as VARIANTS
 
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHopper", "env.max_steps=60"], VARIANTS)
     stats = (torch.zeros(11), torch.ones(11))
@@ -38,7 +39,8 @@ def test_batched_evaluation_scores_each_copy_as_its_single_env(recipes):
 def test_observation_normalisation_keeps_unseen_entries_unscaled_and_clips(recipes):
     """An entry constant under random actions keeps scale 1; the networks' input stays within +-OBS_CLIP."""
     from utils_common import load_config
-    from utils_ppo import OBS_CLIP, VARIANTS, make_target_env, observation_stats
+    from utils_ppo import OBS_CLIP, make_target_env, observation_stats
+    from variants import PPO_VARIANTS as VARIANTS
 
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.max_steps=100"], VARIANTS)
     torch.manual_seed(1)
@@ -78,7 +80,7 @@ def test_ppo_ant_main_in_process(recipes, tmp_path):
 
 def test_compile_falls_back_without_a_compiler(recipes, monkeypatch, capsys):
     from utils_common import compile_enabled, load_config
-    from utils_ppo import VARIANTS
+    from variants import PPO_VARIANTS as VARIANTS
 
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", [], VARIANTS)
     assert cfg.compile is True
@@ -94,7 +96,8 @@ def test_worker_processes_split_the_copies_and_replay_distinct_resets(recipes):
     import functools
 
     from utils_common import copies_per_worker, load_config, make_collector
-    from utils_ppo import VARIANTS, make_models, make_target_env
+    from utils_ppo import make_models, make_target_env
+    from variants import PPO_VARIANTS as VARIANTS
 
     overrides = ["env.name=SparseHalfCheetah", "env.max_steps=50", "env.num_envs=4", "collector.num_workers=2"]
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", overrides, VARIANTS)

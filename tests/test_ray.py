@@ -25,7 +25,8 @@ def test_ray_collector_runs_the_rm_stack_in_two_workers_and_takes_new_weights(mo
 
     monkeypatch.syspath_prepend(str(RECIPES))  # the recipes' modules, for this test only
     from utils_common import load_config, make_collector
-    from utils_ppo import VARIANTS, make_models, make_target_env, observation_stats, translated_table
+    from utils_ppo import make_models, make_target_env, observation_stats, translated_table
+    from variants import PPO_VARIANTS as VARIANTS
 
     overrides = ["env.name=SparseHalfCheetah", "collector.backend=ray", "collector.num_workers=2", "env.max_steps=50"]
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", overrides, VARIANTS)

@@ -199,7 +199,8 @@ def test_translated_table_takes_the_study_knobs(monkeypatch):
     """``nrt.fraction``, ``nrt.failure`` and ``nrt.terminal_potential`` reach the table the recipes train on."""
     monkeypatch.syspath_prepend(str(RECIPES))
     from utils_common import load_config
-    from utils_ppo import VARIANTS, translated_table
+    from utils_ppo import translated_table
+    from variants import PPO_VARIANTS as VARIANTS
 
     knobs = ["nrt.fraction=0.2", "nrt.failure=0", "nrt.terminal_potential=zero"]
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHalfCheetah", *knobs], VARIANTS)
