@@ -40,6 +40,7 @@ loss:
   normalize_advantage: true  # standardise the advantages of each mini-batch (false: raw GAE advantages)
   ppo_epochs: 10
   mini_batch_size: 64
+  target_kl: null            # a number: stop a batch's passes after a mini-batch whose KL estimate exceeds 1.5x it (SB3's rule)
 
 optim:
   lr: 0.0003

@@ -34,6 +34,7 @@ loss:
   normalize_advantage: true  # standardise the advantages of each mini-batch (false: raw GAE advantages)
   ppo_epochs: 4
   mini_batch_size: 256
+  target_kl: null            # a number: stop a batch's passes after a mini-batch whose KL estimate exceeds 1.5x it (SB3's rule)
 
 optim:
   lr: 0.00025

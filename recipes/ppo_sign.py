@@ -102,10 +102,11 @@ def main(argv: list[str]) -> dict[str, float]:
         metrics = train_metrics(data, num_states, accepting, table is not None)
         visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
         data["next", "train_reward"] = data["next", reward_key] * cfg.loss.reward_scale
-        losses, updates = ppo_epochs(cfg, data, advantage, loss_module, update, optim, updates, total_updates)
+        losses, updates, epochs = ppo_epochs(cfg, data, advantage, loss_module, update, optim, updates, total_updates)
         collector.update_policy_weights_()
 
-        metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_")})
+        metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_") or k == "kl_approx"})
+        metrics["train/epochs"] = epochs  # fewer than loss.ppo_epochs when loss.target_kl stopped the passes
         metrics.update({"train/lr": optim.param_groups[0]["lr"], "rm/coverage": float(visited.float().mean())})
         metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import re
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -54,7 +55,7 @@ def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -
         if "=" not in item:
             raise SystemExit(f"override {item!r} is not key=value")
         dotted, raw = item.split("=", 1)
-        parsed.append((dotted, yaml.safe_load(raw), f"override {item!r}"))
+        parsed.append((dotted, yaml_scalar(raw), f"override {item!r}"))
     # the file, then the task's settings (for env.name as the command line sets it), then the command line
     name = cfg.env.name if "env" in cfg else None
     name = next((value for dotted, value, _ in reversed(parsed) if dotted == "env.name"), name)
@@ -71,6 +72,21 @@ def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -
     if cfg.eval.get("only") and not cfg.checkpoint.resume:
         raise SystemExit("eval.only=true evaluates a saved policy: give its checkpoint as checkpoint.resume=PATH")
     return cfg
+
+
+#: a number in exponent notation without a decimal point (YAML 1.2 reads it as a float, PyYAML's YAML 1.1 as a string)
+_EXPONENT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
+def yaml_scalar(raw: str) -> Any:
+    """A command-line value read as YAML, with ``1e-3``-style numbers read as floats (as YAML 1.2 reads them).
+
+    Example:
+        >>> yaml_scalar("1e-3"), yaml_scalar("[64,64]"), yaml_scalar("null"), yaml_scalar("e5")
+        (0.001, [64, 64], None, 'e5')
+    """
+    value = yaml.safe_load(raw)
+    return float(value) if isinstance(value, str) and _EXPONENT.fullmatch(value.strip()) else value
 
 
 def _set(cfg: Config, dotted: str, value: Any, label: str) -> None:

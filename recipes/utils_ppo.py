@@ -208,9 +208,15 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
 def make_ppo_loss(cfg: Config, actor: ProbabilisticActor, critic: ValueOperator) -> tuple[ClipPPOLoss, GAE]:
     """``ClipPPOLoss`` and ``GAE`` of ``cfg.loss``, both reading the reward from ``("next", "train_reward")``.
 
+    Raises:
+        SystemExit: ``loss.target_kl`` neither null nor a positive number.
+
     The entropy term is computed only when ``loss.entropy_coeff`` is non-zero (a tanh-normal policy
     has no closed-form entropy: the loss would sample it on every mini-batch for nothing).
     """
+    target_kl = cfg.loss.target_kl
+    if target_kl is not None and (isinstance(target_kl, bool) or not isinstance(target_kl, (int, float)) or target_kl <= 0):
+        raise SystemExit(f"loss.target_kl must be a positive number or null, got {target_kl!r}")
     advantage = GAE(gamma=cfg.loss.gamma, lmbda=cfg.loss.gae_lambda, value_network=critic, average_gae=False)
     loss_module = ClipPPOLoss(
         actor,
@@ -261,15 +267,21 @@ def ppo_epochs(
     optim: torch.optim.Optimizer,
     updates: int,
     total_updates: int,
-) -> tuple[TensorDictBase, int]:
+) -> tuple[TensorDictBase, int, int]:
     """``loss.ppo_epochs`` passes over one collected batch: GAE, then shuffled mini-batches of the flat batch.
 
     After each gradient step the learning rate decays linearly to 0 over ``total_updates`` (with
-    ``optim.anneal_lr``). Returns the last mini-batch's loss terms and the updated step count.
+    ``optim.anneal_lr``). With ``loss.target_kl`` set, the passes stop after the first mini-batch whose
+    ``kl_approx`` (the loss's estimate of KL(old || new) on that mini-batch, before its step) exceeds
+    ``1.5 * target_kl``, as Stable-Baselines3's PPO stops; the step count then moves on by the
+    mini-batches left out, so the learning rate keeps its schedule over frames. Returns the last
+    mini-batch's loss terms, the updated step count and the number of passes begun.
     """
     size = cfg.loss.mini_batch_size
     mini_batches = cfg.collector.frames_per_batch // size
-    for _ in range(cfg.loss.ppo_epochs):
+    planned = updates + cfg.loss.ppo_epochs * mini_batches
+    limit = None if cfg.loss.target_kl is None else 1.5 * cfg.loss.target_kl
+    for epoch in range(cfg.loss.ppo_epochs):
         with torch.no_grad():
             advantage(data)
         flat = data.select(*loss_module.in_keys, "advantage", "value_target", strict=False).reshape(-1)
@@ -279,7 +291,15 @@ def ppo_epochs(
             if cfg.optim.anneal_lr:
                 for group in optim.param_groups:
                     group["lr"] = cfg.optim.lr * max(0.0, 1 - updates / max(total_updates, 1))
-    return losses, updates
+            if limit is not None and float(losses["kl_approx"]) > limit:
+                break
+        else:
+            continue
+        if cfg.optim.anneal_lr:  # the rate of the schedule's step after the mini-batches left out
+            for group in optim.param_groups:
+                group["lr"] = cfg.optim.lr * max(0.0, 1 - planned / max(total_updates, 1))
+        break
+    return losses, planned, epoch + 1
 
 
 def accepting_indices(cfg: Config) -> list[int]:

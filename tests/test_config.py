@@ -39,6 +39,9 @@ def test_overrides_are_read_as_yaml_and_kept(load):
     cfg = load("ppo_ant", "nrt.failure=0.2", "model.hidden=[256,256]", "env.goal=null", "optim.lr=1", "logger.tag=x")
     assert cfg.nrt.failure == 0.2 and list(cfg.model.hidden) == [256, 256] and cfg.env.goal is None
     assert cfg.optim.lr == 1 and cfg.logger.tag == "x"
+    assert load("ppo_ant", "optim.lr=3e-4").optim.lr == pytest.approx(3e-4)  # exponent notation is a number
+    assert load("ppo_ant", "loss.target_kl=1E-2", "logger.tag=1e5x").loss.target_kl == pytest.approx(0.01)
+    assert load("ppo_ant", "logger.tag=1e5x").logger.tag == "1e5x"
     cfg.env.name = "SparseHopper"  # attribute assignment sticks (struct mode allows existing keys)
     assert cfg.env.name == "SparseHopper"
     with pytest.raises(AttributeError, match="nme"):

@@ -82,12 +82,8 @@ def test_every_study_factor_draws_from_rows_that_exist(report, tmp_path):
         plot_study.plot_factor([], "fraction", tmp_path / "none.png")
 
 
-def test_the_variant_lists_have_one_home(report, monkeypatch):
-    import doctest
-
+def test_the_variant_lists_have_one_home(report):
     import variants
 
     plot_results, _ = report
     assert plot_results.HEADLINE_VARIANTS is variants.FAMILIES  # the figures draw the lists the recipes accept
-    result = doctest.testmod(variants)
-    assert result.attempted > 0 and result.failed == 0

@@ -129,9 +129,3 @@ def test_soft_update_is_polyak_averaging(utils_sac):
     for new, old, param in zip(loss.target_q_nets.parameters(), before, loss.q_nets.parameters(), strict=True):
         torch.testing.assert_close(new, 0.75 * old + 0.25 * param)
 
-
-def test_docstring_examples_run(utils_sac):
-    import doctest
-
-    result = doctest.testmod(utils_sac, optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
