@@ -17,12 +17,15 @@ and the soft target update. Arms:
   loss module (its own networks of the same sizes; a reference for the loss module's own cost).
 
 The arms run interleaved over ``--rounds`` rounds of ``--steps`` steps each, one torch thread;
-the table gives each arm's median ms per step and its speed against ``default``. No assertion is
-made on the timings.
+the table gives each arm's median ms per step and its speed against the first arm. ``--batch-size``
+sets the rows per step (256 in the recipe; a counterfactual buffer returns ``K × 256`` rows, ``K`` the
+machine's non-terminal states: 1,280 for HalfCheetah's, 2,304 for Ant's) and ``--arms`` the arms
+run. No assertion is made on the timings.
 
 Run (from the repository root)::
 
     python benchmarks/bench_sac_update.py --rounds 5 --steps 50
+    python benchmarks/bench_sac_update.py --arms recipe --batch-size 2304 --rounds 3 --steps 20
 """
 
 from __future__ import annotations
@@ -154,10 +157,15 @@ def make_plain_step(n_obs: int, n_act: int, batch: Any, hidden: int = 256) -> Ca
     return step
 
 
+ARMS = ("default", "fused", "compiled", "compiled-loss", "no-vmap", "recipe", "plain-torch")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=50)
+    parser.add_argument("--batch-size", type=int, default=256, help="rows per gradient step")
+    parser.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -167,16 +175,17 @@ def main(argv: list[str] | None = None) -> None:
     actor, actor_net, q_nets = make_sac_models(cfg, env)
     qvalue = ValueOperator(q_nets[0], in_keys=["action", "observation"])  # SACLoss makes the second Q net
     data = env.rollout(300, break_when_any_done=False)
-    batch = data[torch.randint(0, data.shape[0], (256,))].clone()
-    arms = {
-        "default": make_step(actor, qvalue, env, batch, fused=False),
-        "fused": make_step(actor, qvalue, env, batch, fused=True),
-        "compiled": make_step(actor, qvalue, env, batch, fused=True, compile="step"),
-        "compiled-loss": make_step(actor, qvalue, env, batch, fused=True, compile="loss"),
-        "no-vmap": make_step(actor, qvalue, env, batch, fused=True, vmap=False),
-        "recipe": make_recipe_step(actor_net, q_nets, env, batch),
-        "plain-torch": make_plain_step(n_obs, env.full_action_spec_unbatched["action"].shape[-1], batch),
+    batch = data[torch.randint(0, data.shape[0], (args.batch_size,))].clone()
+    builders: dict[str, Callable[[], Callable[[], None]]] = {
+        "default": lambda: make_step(actor, qvalue, env, batch, fused=False),
+        "fused": lambda: make_step(actor, qvalue, env, batch, fused=True),
+        "compiled": lambda: make_step(actor, qvalue, env, batch, fused=True, compile="step"),
+        "compiled-loss": lambda: make_step(actor, qvalue, env, batch, fused=True, compile="loss"),
+        "no-vmap": lambda: make_step(actor, qvalue, env, batch, fused=True, vmap=False),
+        "recipe": lambda: make_recipe_step(actor_net, q_nets, env, batch),
+        "plain-torch": lambda: make_plain_step(n_obs, env.full_action_spec_unbatched["action"].shape[-1], batch),
     }
+    arms = {name: builders[name]() for name in args.arms}
     for step in arms.values():  # warm-up, compilation included
         for _ in range(3):
             step()
@@ -187,9 +196,9 @@ def main(argv: list[str] | None = None) -> None:
             for _ in range(args.steps):
                 step()
             times[name].append((time.perf_counter() - start) / args.steps * 1e3)
-    base = statistics.median(times["default"])
-    print(f"SAC gradient step, batch 256, one thread, {args.rounds} rounds of {args.steps} steps")
-    print("| arm | ms per step (median) | rounds | speed against default |\n|---|---:|---|---:|")
+    base = statistics.median(times[args.arms[0]])
+    print(f"SAC gradient step, batch {args.batch_size}, one thread, {args.rounds} rounds of {args.steps} steps")
+    print(f"| arm | ms per step (median) | rounds | speed against {args.arms[0]} |\n|---|---:|---|---:|")
     for name, values in times.items():
         mid = statistics.median(values)
         print(f"| {name} | {mid:.1f} | {' '.join(f'{v:.1f}' for v in values)} | {base / mid:.2f}x |")
