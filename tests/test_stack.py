@@ -129,6 +129,29 @@ def test_scalar_path_reward_is_the_tables_bit_for_bit_without_env_terms(seed):
     assert int(scalar["next", "done"].sum()) > 5 and scalar["next", "shaped_reward"].abs().sum() > 0
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_batched_reward_from_the_tables_constants_is_the_formulas_bit_for_bit(seed):
+    """Without the env's terms the batched stack reads each step's reward from the table's [T, 2] constants:
+    the same numbers as RewardTable.reward (the four-transform Compose), to the bit."""
+    rm, props, table = machine_and_table(seed, "zero" if seed % 2 else "keep")
+    coefficients = table.coefficients.clone()
+    coefficients[:, 1:] = 0.0
+    table = RewardTable(
+        coefficients, torch.ones_like(table.shaping), table.potentials, table.gamma, table.terminal_potential,
+        table.failure_penalty, table.terminal,
+    )  # fmt: skip
+    assert RewardMachineStack(rm, scripted_conditions(props), table).step_rewards.shape == (rm.num_transitions, 2)
+    gen = torch.Generator().manual_seed(200 + seed)
+    labels = torch.rand(200, 8, len(props), generator=gen) < 0.3
+    scheduled = torch.rand(200, 8, generator=gen) < 0.04
+    expected, got = rollout_both(rm, props, table, labels, scheduled, [8])
+    assert int(got["next", "terminated"].sum()) > 5 and got["next", "shaped_reward"].abs().sum() > 0
+    assert torch.equal(got["next", "shaped_reward"], expected["next", "shaped_reward"])
+    coefficients[:, 1] = 0.5  # a control term: the reward needs the env's entry, so the formula's path
+    with_control = RewardTable(coefficients, table.shaping, table.potentials, table.gamma, table.terminal_potential)
+    assert RewardMachineStack(rm, scripted_conditions(props), with_control).step_rewards is None
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_fused_batched_and_tensor_path_equal_the_compose_with_partial_resets(seed):
     rm, props, table = machine_and_table(seed, "zero" if seed % 2 else "keep")

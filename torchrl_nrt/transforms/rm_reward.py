@@ -103,14 +103,24 @@ class RewardMachineReward(Transform):
         next_tensordict: TensorDictBase,
         *,
         owner: str | None = None,
+        constants: torch.Tensor | None = None,
     ) -> TensorDictBase:
-        """Writes ``out_key`` for the step ``u → u_next`` by ``transition`` (the env's terms read from ``next_tensordict``)."""
+        """Writes ``out_key`` for the step ``u → u_next`` by ``transition`` (the env's terms read from ``next_tensordict``).
+
+        ``constants``: the table's :meth:`~torchrl_nrt.rm.RewardTable.step_constants` for the machine
+        that took the step (``u`` and ``u_next`` the states ``transition`` leaves and enters), read
+        instead of the table's formula; only for a table without the env's terms, where the two are
+        the same numbers.
+        """
         name = owner or type(self).__name__
         terminated = require_entry(next_tensordict, self.terminated_key, name)
-        control = require_entry(next_tensordict, self.control_key, name) if self.control_key is not None else None
-        forward = require_entry(next_tensordict, self.forward_key, name) if self.forward_key is not None else None
         reward = require_entry(next_tensordict, self.reward_key, name)
-        delta = self.table.reward(u, u_next, transition, terminated, control, forward)
+        if constants is not None:
+            delta = constants[transition, terminated.reshape(transition.shape).long()]
+        else:
+            control = require_entry(next_tensordict, self.control_key, name) if self.control_key is not None else None
+            forward = require_entry(next_tensordict, self.forward_key, name) if self.forward_key is not None else None
+            delta = self.table.reward(u, u_next, transition, terminated, control, forward)
         delta = delta.reshape(reward.shape).to(reward.dtype)
         next_tensordict.set(self.out_key, reward + delta if self.add_env_reward else delta)
         return next_tensordict

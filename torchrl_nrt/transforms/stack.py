@@ -146,6 +146,13 @@ class RewardMachineStack(Compose):
         self._dropped = [k for k, keep in ((labels_key, write_labels), (transition_key, write_transition)) if not keep]
         assert not any(stage.in_keys_inv for stage in parts), "_inv_call below skips the inverse pass"
         self._fast = self._fast_path(labeler, table, write_labels, write_transition) if scalar_path else None
+        # without the env's terms a step's reward is a function of (transition, episode end): read it from
+        # the table's own [T, 2] constants (RewardTable.step_constants) instead of the formula's dozen ops
+        constants = None
+        if table is not None and rewarder.control_key is None and rewarder.forward_key is None:
+            compiled = tracker.compiled
+            constants = table.step_constants(compiled.transition_source, compiled.transition_target)
+        self.register_buffer("step_rewards", constants)
 
     @property
     def uses_scalar_path(self) -> bool:
@@ -226,7 +233,10 @@ class RewardMachineStack(Compose):
         write_transition = tracker.transition_key not in self._dropped
         u_next, transition = tracker.write_step(u, labels, next_tensordict, write_transition=write_transition, owner=owner)
         if self.rewarder is not None:
-            self.rewarder.write_reward(u, u_next, transition, next_tensordict, owner=owner)
+            constants = self.step_rewards
+            if constants is not None and constants.device != u.device:
+                constants = self.step_rewards = constants.to(u.device)
+            self.rewarder.write_reward(u, u_next, transition, next_tensordict, owner=owner, constants=constants)
         if self.observer is not None:
             self.observer.write(u_next, next_tensordict)
         return next_tensordict
