@@ -50,7 +50,7 @@ model:
 
 eval:
   interval: 25000            # frames between evaluations
-  episodes: 3                # deterministic evaluation episodes each time
+  episodes: 10               # deterministic evaluation episodes each time (played at once, one env copy each)
   sampled_episodes: 0        # >0: also that many episodes with actions sampled from the policy (eval/sampled_*)
   only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
                              # and writes <run dir>/evaluation.json
