@@ -208,11 +208,11 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
 def make_ppo_loss(cfg: Config, actor: ProbabilisticActor, critic: ValueOperator) -> tuple[ClipPPOLoss, GAE]:
     """``ClipPPOLoss`` and ``GAE`` of ``cfg.loss``, both reading the reward from ``("next", "train_reward")``.
 
-    Raises:
-        SystemExit: ``loss.target_kl`` neither null nor a positive number.
-
     The entropy term is computed only when ``loss.entropy_coeff`` is non-zero (a tanh-normal policy
     has no closed-form entropy: the loss would sample it on every mini-batch for nothing).
+
+    Raises:
+        SystemExit: ``loss.target_kl`` neither null nor a positive number.
     """
     target_kl = cfg.loss.target_kl
     if target_kl is not None and (isinstance(target_kl, bool) or not isinstance(target_kl, (int, float)) or target_kl <= 0):
@@ -281,6 +281,12 @@ def ppo_epochs(
     mini_batches = cfg.collector.frames_per_batch // size
     planned = updates + cfg.loss.ppo_epochs * mini_batches
     limit = None if cfg.loss.target_kl is None else 1.5 * cfg.loss.target_kl
+
+    def anneal(step: int) -> None:  # the rate after gradient step number ``step`` of the run
+        if cfg.optim.anneal_lr:
+            for group in optim.param_groups:
+                group["lr"] = cfg.optim.lr * max(0.0, 1 - step / max(total_updates, 1))
+
     for epoch in range(cfg.loss.ppo_epochs):
         with torch.no_grad():
             advantage(data)
@@ -288,16 +294,12 @@ def ppo_epochs(
         for index in torch.randperm(flat.numel())[: mini_batches * size].split(size):
             losses = update(flat[index])
             updates += 1
-            if cfg.optim.anneal_lr:
-                for group in optim.param_groups:
-                    group["lr"] = cfg.optim.lr * max(0.0, 1 - updates / max(total_updates, 1))
+            anneal(updates)
             if limit is not None and float(losses["kl_approx"]) > limit:
                 break
         else:
             continue
-        if cfg.optim.anneal_lr:  # the rate of the schedule's step after the mini-batches left out
-            for group in optim.param_groups:
-                group["lr"] = cfg.optim.lr * max(0.0, 1 - planned / max(total_updates, 1))
+        anneal(planned)  # the schedule's rate after the mini-batches left out
         break
     return losses, planned, epoch + 1
 
