@@ -336,11 +336,36 @@ def save_checkpoint(
     return path
 
 
+def functional_keys_renamed(module: Any, saved: dict[str, Any]) -> dict[str, Any]:
+    """``saved`` with a functional TorchRL loss's ``<net>_params.<name>`` keys renamed ``<net>.<name>`` where ``module`` has those.
+
+    A loss built with ``functional=False`` holds ``<net>.<name>``; keys ``module`` already has, and a
+    ``saved`` whose keys all match, are returned as they are.
+
+    Example:
+        >>> loss = torch.nn.Module()
+        >>> loss.actor_network = torch.nn.Linear(1, 1)
+        >>> sorted(functional_keys_renamed(loss, {"actor_network_params.weight": 0, "actor_network_params.bias": 1}))
+        ['actor_network.bias', 'actor_network.weight']
+    """
+    if not isinstance(module, torch.nn.Module):
+        return saved
+    expected = module.state_dict().keys()
+    if all(key in expected for key in saved):
+        return saved
+    renamed = {}
+    for key, value in saved.items():
+        head, _, rest = key.partition(".")
+        plain = f"{head.removesuffix('_params')}.{rest}"
+        renamed[plain if key not in expected and head.endswith("_params") and plain in expected else key] = value
+    return renamed
+
+
 def load_checkpoint(path: str | Path, modules: dict[str, Any], buffer: ReplayBuffer | None = None) -> tuple[int, bool]:
     """Restores ``modules`` (and ``buffer`` if the checkpoint holds one); returns the frames and whether it did."""
     state = torch.load(path, weights_only=False)
     for name, module in modules.items():
-        module.load_state_dict(state[name])
+        module.load_state_dict(functional_keys_renamed(module, state[name]))
     restored = buffer is not None and "buffer" in state
     if restored:
         buffer.load_state_dict(state["buffer"])

@@ -208,6 +208,11 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
 def make_ppo_loss(cfg: Config, actor: ProbabilisticActor, critic: ValueOperator) -> tuple[ClipPPOLoss, GAE]:
     """``ClipPPOLoss`` and ``GAE`` of ``cfg.loss``, both reading the reward from ``("next", "train_reward")``.
 
+    The loss is built with ``functional=False``: it calls ``actor`` and ``critic`` with their own
+    parameters (the same numbers as TorchRL's default functional loss, which holds them in a
+    ``TensorDictParams`` and swaps them into the modules on each call); its state-dict keys are ``actor_network.*`` /
+    ``critic_network.*`` (:func:`utils_common.load_checkpoint` reads the functional loss's
+    ``*_network_params.*`` keys too).
     The entropy term is computed only when ``loss.entropy_coeff`` is non-zero (a tanh-normal policy
     has no closed-form entropy: the loss would sample it on every mini-batch for nothing).
 
@@ -221,6 +226,7 @@ def make_ppo_loss(cfg: Config, actor: ProbabilisticActor, critic: ValueOperator)
     loss_module = ClipPPOLoss(
         actor,
         critic,
+        functional=False,
         clip_epsilon=cfg.loss.clip_epsilon,
         entropy_bonus=cfg.loss.entropy_coeff != 0,
         entropy_coeff=cfg.loss.entropy_coeff,
@@ -281,18 +287,20 @@ def ppo_epochs(
     mini_batches = cfg.collector.frames_per_batch // size
     planned = updates + cfg.loss.ppo_epochs * mini_batches
     limit = None if cfg.loss.target_kl is None else 1.5 * cfg.loss.target_kl
+    lr, anneal_lr = cfg.optim.lr, cfg.optim.anneal_lr  # read once, not per step
 
     def anneal(step: int) -> None:  # the rate after gradient step number ``step`` of the run
-        if cfg.optim.anneal_lr:
+        if anneal_lr:
             for group in optim.param_groups:
-                group["lr"] = cfg.optim.lr * max(0.0, 1 - step / max(total_updates, 1))
+                group["lr"] = lr * max(0.0, 1 - step / max(total_updates, 1))
 
     for epoch in range(cfg.loss.ppo_epochs):
         with torch.no_grad():
             advantage(data)
         flat = data.select(*loss_module.in_keys, "advantage", "value_target", strict=False).reshape(-1)
-        for index in torch.randperm(flat.numel())[: mini_batches * size].split(size):
-            losses = update(flat[index])
+        shuffled = flat[torch.randperm(flat.numel())[: mini_batches * size]]  # one gather per pass, then views
+        for batch in shuffled.split(size):
+            losses = update(batch)
             updates += 1
             anneal(updates)
             if limit is not None and float(losses["kl_approx"]) > limit:

@@ -181,3 +181,51 @@ def test_a_resumed_run_drops_the_results_rows_after_its_checkpoint(recipes, tmp_
     assert len(path.read_text().splitlines()) == 2 and capsys.readouterr().out == ""
     results_file(tmp_path, resumed_at=None)  # a fresh run
     assert not path.exists()
+
+
+def test_recipe_loss_steps_as_torchrl_functional_loss_and_loads_its_checkpoint(recipes, tmp_path):
+    """``make_ppo_loss`` (``functional=False``) gives TorchRL's default loss's updates to the bit; a checkpoint of
+    the functional loss (``*_network_params.*`` keys) restores into it, and a wrong key still fails."""
+    import copy
+
+    from torchrl.objectives import ClipPPOLoss
+    from utils_common import load_checkpoint, load_config, save_checkpoint
+    from utils_ppo import make_models, make_ppo_loss, make_target_env, make_update, ppo_epochs
+    from variants import PPO_VARIANTS as VARIANTS
+
+    overrides = ["env.name=SparseHopper", "collector.frames_per_batch=64", "loss.mini_batch_size=16", "loss.ppo_epochs=2"]
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", overrides, VARIANTS)
+    env = make_target_env(cfg, None, (torch.zeros(11), torch.ones(11)), 3, num_envs=2)
+    torch.manual_seed(0)
+    actor, critic = make_models(cfg, env)
+    with torch.no_grad():
+        data = env.rollout(32, actor, break_when_any_done=False)
+    data["next", "train_reward"] = data["next", "reward"]
+    params = {}
+    for functional in (False, True):
+        a, c = copy.deepcopy(actor), copy.deepcopy(critic)
+        loss, advantage = make_ppo_loss(cfg, a, c)
+        if functional:  # TorchRL's default, the same settings otherwise
+            loss = ClipPPOLoss(
+                a, c, clip_epsilon=0.2, entropy_bonus=False, critic_coeff=0.25, loss_critic_type="l2", normalize_advantage=True
+            )
+            loss.set_keys(reward="train_reward")
+        optim = torch.optim.Adam(loss.parameters(), lr=1e-3)
+        torch.manual_seed(5)
+        ppo_epochs(cfg, data.clone(), advantage, loss, make_update(loss, optim, 0.5), optim, 0, 100)
+        params[functional] = torch.cat([p.detach().flatten() for p in loss.parameters()])
+        if functional:
+            assert any(key.startswith("actor_network_params.") for key in loss.state_dict())
+            save_checkpoint(tmp_path, {"loss": loss, "optim": optim}, 64)
+    before = torch.cat([p.detach().flatten() for module in (actor, critic) for p in module.parameters()])
+    assert not torch.equal(params[True], before)  # the passes moved the parameters
+    assert torch.equal(params[False], params[True])
+    fresh, _ = make_ppo_loss(cfg, *make_models(cfg, env))
+    fresh_optim = torch.optim.Adam(fresh.parameters(), lr=1e-3)
+    assert load_checkpoint(tmp_path / "checkpoint.pt", {"loss": fresh, "optim": fresh_optim}) == (64, False)
+    assert torch.equal(torch.cat([p.detach().flatten() for p in fresh.parameters()]), params[True])
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    state["loss"]["actor_network_params.module.0.nonsense"] = state["loss"].pop("actor_network_params.module.0.module.0.0.bias")
+    torch.save(state, tmp_path / "broken.pt")
+    with pytest.raises(RuntimeError, match="nonsense"):
+        load_checkpoint(tmp_path / "broken.pt", {"loss": fresh})
