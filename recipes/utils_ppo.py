@@ -5,6 +5,8 @@ Kept small on purpose: `ppo_ant.py` reads top to bottom and calls these.
 
 from __future__ import annotations
 
+import functools
+
 import math
 from collections.abc import Callable
 from typing import Any
@@ -210,9 +212,10 @@ def make_ppo_loss(cfg: Config, actor: ProbabilisticActor, critic: ValueOperator)
 
     The loss is built with ``functional=False``: it calls ``actor`` and ``critic`` with their own
     parameters (the same numbers as TorchRL's default functional loss, which holds them in a
-    ``TensorDictParams`` and swaps them into the modules on each call); its state-dict keys are ``actor_network.*`` /
-    ``critic_network.*`` (:func:`utils_common.load_checkpoint` reads the functional loss's
-    ``*_network_params.*`` keys too).
+    ``TensorDictParams`` and swaps them into the modules on each call). Its state-dict keys are
+    ``actor_network.*`` / ``critic_network.*``; :func:`utils_common.load_checkpoint` reads the
+    functional loss's ``*_network_params.*`` keys too.
+
     The entropy term is computed only when ``loss.entropy_coeff`` is non-zero (a tanh-normal policy
     has no closed-form entropy: the loss would sample it on every mini-batch for nothing).
 
@@ -252,11 +255,14 @@ def make_update(
     """
     params = list(loss_module.parameters())
     loss = torch.compile(loss_module) if compile else loss_module
+    terms: list[str] = []  # the loss's "loss_*" keys, read from its first output
 
     def update(batch: TensorDictBase) -> TensorDictBase:
         optim.zero_grad(set_to_none=True)
         out = loss(batch)
-        sum(value for key, value in out.items() if key.startswith("loss_")).backward()
+        if not terms:
+            terms.extend(key for key in out.keys() if key.startswith("loss_"))
+        functools.reduce(torch.add, [out.get(key) for key in terms]).backward()
         torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
         optim.step()
         return out.detach()
