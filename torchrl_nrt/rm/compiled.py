@@ -67,6 +67,7 @@ class CompiledRewardMachine(nn.Module):
         next_table: ``[U, 2**P]`` transition ids (table mode only).
         flat_step: ``[U * 2**P]`` the next state index and the transition id at ``u * 2**P + label_bits``,
             packed in one int64 as ``next << transition_bits | transition`` (table mode only).
+        flat_next: ``[U * 2**P]`` the next state index alone at the same positions (table mode only).
         clause_pos, clause_neg: ``[C, P]`` bool literals of each clause (clause mode only).
         clause_to_edge: ``[C, E]`` float incidence matrix (clause mode only).
         edge_source: ``[E]`` state index each edge leaves (clause mode only).
@@ -106,7 +107,8 @@ class CompiledRewardMachine(nn.Module):
         #: bits of the transition id in a packed entry of ``flat_step``
         self.transition_bits = max(int(self.num_edges + self.num_states - 1).bit_length(), 1)
         self._transition_mask = (1 << self.transition_bits) - 1
-        self.register_buffer("flat_step", (self.transition_target[flat] << self.transition_bits) | flat)
+        self.register_buffer("flat_next", self.transition_target[flat])
+        self.register_buffer("flat_step", (self.flat_next << self.transition_bits) | flat)
 
     def _build_clauses(self, rm: RewardMachine, sources: list[int]) -> None:
         col = {name: i for i, name in enumerate(rm.propositions)}
@@ -153,13 +155,12 @@ class CompiledRewardMachine(nn.Module):
             return labels.to(torch.int32) @ self.powers_int32
         return (labels.to(torch.float32) @ self.powers_float).to(torch.int64)
 
-    def _table_entry(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-        """The packed ``next << transition_bits | transition`` entries of ``flat_step`` for ``u`` on ``labels``."""
-        index = torch.add(self.label_bits(labels), u, alpha=2**self.num_props)  # int64, as u
-        return torch.take(self.flat_step, index)
+    def _flat_index(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """The positions ``u * 2**P + label_bits`` of ``flat_step`` / ``flat_next`` for ``u`` on ``labels``."""
+        return torch.add(self.label_bits(labels), u, alpha=2**self.num_props)  # int64, as u
 
     def _table_step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        packed = self._table_entry(u, labels)
+        packed = torch.take(self.flat_step, self._flat_index(u, labels))
         return packed >> self.transition_bits, packed & self._transition_mask
 
     def transition(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -187,10 +188,10 @@ class CompiledRewardMachine(nn.Module):
         return self.transition_target[transition], transition
 
     def next_state(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-        """The next state indices of :meth:`step` alone (in table mode without decoding the transition ids)."""
+        """The next state indices of :meth:`step` alone (in table mode one lookup in ``flat_next``)."""
         if self.mode == "table":
             self.check_labels(u, labels)
-            return self._table_entry(u, labels) >> self.transition_bits
+            return torch.take(self.flat_next, self._flat_index(u, labels))
         return self.transition_target[self.transition(u, labels)]
 
     def fused_step(self) -> Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
