@@ -8,6 +8,8 @@ Measured, per machine (A.2.2 NChain and A.3 HalfCheetah from ``tests/data``) and
   time step from a Python loop, the way classic reward-machine libraries step. It receives the true
   propositions as Python ``frozenset`` objects, built outside the timed region (one shared object
   per distinct label vector, so their hashes are cached: the reference's best case);
+* **compiled next_state**: ``CompiledRewardMachine.next_state(u, labels)``, what
+  ``RewardMachine.next_state`` calls (the next state alone: in table mode one lookup);
 * **compiled + torch.compile**: the same step wrapped in ``torch.compile`` (inductor fuses the bit
   packing and the gathers into one CPU kernel; compiled once per batch shape, before timing);
 * **reference, tensor stream**: the same stepper fed from the label tensor itself, as it would be
@@ -94,6 +96,16 @@ def run_compiled(compiled: CompiledRewardMachine | FusedStep, u0: torch.Tensor, 
     return u
 
 
+class NextStateStep:
+    """Wraps :meth:`CompiledRewardMachine.next_state` as a ``.step`` whose first output ``run_compiled`` reads."""
+
+    def __init__(self, compiled: CompiledRewardMachine) -> None:
+        self.compiled = compiled
+
+    def step(self, u: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, None]:
+        return self.compiled.next_state(u, labels), None
+
+
 class GatherStep:
     """The table step before the flat table (as it was): the label check, labels packed by
     ``(labels * powers).sum(-1)``, then two gathers."""
@@ -168,6 +180,9 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
         gather = GatherStep(compiled)
         t_gather = best_seconds(lambda: run_compiled(gather, u0, labels), args.repeats) if compiled.mode == "table" else float("nan")
         same = compiled.mode != "table" or bool((run_compiled(gather, u0, labels) == run_compiled(compiled, u0, labels)).all())
+        nxt = NextStateStep(compiled)
+        t_next = best_seconds(lambda: run_compiled(nxt, u0, labels), args.repeats)
+        same = same and bool((run_compiled(nxt, u0, labels) == run_compiled(compiled, u0, labels)).all())
     fused = FusedStep(compiled)
     t_fused = best_seconds(lambda: run_compiled(fused, u0, labels), args.repeats)
     t_reference = best_seconds(lambda: run_reference(stepper, ref_u0, props), args.repeats)
@@ -188,6 +203,8 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
         "ratio_stream": t_stream / t_compiled,
         "gather_per_s": n / t_gather,
         "speedup_vs_gather": t_gather / t_compiled,
+        "next_state_per_s": n / t_next,
+        "next_state_vs_gather": t_gather / t_next,
         "traces_equal": equal and same,
     }
 
@@ -195,13 +212,14 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
 def markdown_table(rows: list[dict[str, object]]) -> str:
     """The results as a markdown table."""
     lines = [
-        "| machine | batch | compiled (transitions/s) | previous gather step | compiled / previous | + torch.compile | reference, pre-built sets | ratio (compiled / + torch.compile) | reference, tensor stream | ratio (compiled / + torch.compile) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| machine | batch | compiled (transitions/s) | previous gather step | compiled / previous | next_state | next_state / previous | + torch.compile | reference, pre-built sets | ratio (compiled / + torch.compile) | reference, tensor stream | ratio (compiled / + torch.compile) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['machine']} | {r['batch']} | {r['compiled_per_s']:.3g} | {r['gather_per_s']:.3g} "
-            f"| {r['speedup_vs_gather']:.2f}x | {r['fused_per_s']:.3g} | {r['reference_per_s']:.3g} "
+            f"| {r['speedup_vs_gather']:.2f}x | {r['next_state_per_s']:.3g} | {r['next_state_vs_gather']:.2f}x "
+            f"| {r['fused_per_s']:.3g} | {r['reference_per_s']:.3g} "
             f"| {r['ratio']:.3g}x / {r['ratio_fused']:.3g}x | {r['reference_stream_per_s']:.3g} "
             f"| {r['ratio_stream']:.3g}x / {r['ratio_fused_stream']:.3g}x |"
         )
