@@ -5,7 +5,7 @@ and translated reward) played by the recipe's untrained actor. Each arm runs ``u
 on it (GAE, then ``loss.ppo_epochs`` shuffled passes of 64-row mini-batches, each step through
 ``utils_ppo.make_update`` with the loss forward compiled) from the same initial networks:
 
-* ``functional``: ``ClipPPOLoss`` as TorchRL builds it by default (``functional=True``: the
+* ``functional``: ``utils_ppo.make_ppo_loss(..., functional=True)``, TorchRL's default (the
   parameters held in ``TensorDictParams`` and swapped into the modules on each call), the recipe's
   other settings;
 * ``recipe``: ``utils_ppo.make_ppo_loss`` (``functional=False``).
@@ -28,15 +28,19 @@ import copy
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from tensordict import TensorDictBase
+from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "recipes"))
 
-from utils_common import load_config  # noqa: E402
+from utils_common import Config, load_config  # noqa: E402
 from utils_ppo import (  # noqa: E402
     make_models,
     make_ppo_loss,
@@ -51,16 +55,12 @@ from variants import PPO_VARIANTS  # noqa: E402
 ARMS = ("functional", "recipe")
 
 
-def build(cfg, actor, critic, arm: str):
+def build(
+    cfg: Config, actor: ProbabilisticActor, critic: ValueOperator, arm: str
+) -> tuple[ClipPPOLoss, GAE, torch.optim.Optimizer, Callable[[TensorDictBase], TensorDictBase]]:
     """The arm's loss, GAE, optimiser and update on copies of ``actor`` and ``critic``."""
     actor, critic = copy.deepcopy(actor), copy.deepcopy(critic)
-    loss, advantage = make_ppo_loss(cfg, actor, critic)
-    if arm == "functional":
-        loss = ClipPPOLoss(
-            actor, critic, clip_epsilon=cfg.loss.clip_epsilon, entropy_bonus=False, critic_coeff=cfg.loss.critic_coeff,
-            loss_critic_type=cfg.loss.loss_critic_type, normalize_advantage=cfg.loss.normalize_advantage,
-        )  # fmt: skip
-        loss.set_keys(reward="train_reward")
+    loss, advantage = make_ppo_loss(cfg, actor, critic, functional=arm == "functional")
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.optim.lr, eps=1e-5, fused=True)
     return loss, advantage, optim, make_update(loss, optim, cfg.optim.max_grad_norm, compile=True)
 

@@ -6,7 +6,6 @@ Kept small on purpose: `ppo_ant.py` reads top to bottom and calls these.
 from __future__ import annotations
 
 import functools
-
 import math
 from collections.abc import Callable
 from typing import Any
@@ -207,11 +206,13 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
     return actor, critic
 
 
-def make_ppo_loss(cfg: Config, actor: ProbabilisticActor, critic: ValueOperator) -> tuple[ClipPPOLoss, GAE]:
+def make_ppo_loss(
+    cfg: Config, actor: ProbabilisticActor, critic: ValueOperator, *, functional: bool = False
+) -> tuple[ClipPPOLoss, GAE]:
     """``ClipPPOLoss`` and ``GAE`` of ``cfg.loss``, both reading the reward from ``("next", "train_reward")``.
 
-    The loss is built with ``functional=False``: it calls ``actor`` and ``critic`` with their own
-    parameters (the same numbers as TorchRL's default functional loss, which holds them in a
+    The recipes build the loss with ``functional=False``: it calls ``actor`` and ``critic`` with their
+    own parameters (the same numbers as TorchRL's default ``functional=True``, which holds them in a
     ``TensorDictParams`` and swaps them into the modules on each call). Its state-dict keys are
     ``actor_network.*`` / ``critic_network.*``; :func:`utils_common.load_checkpoint` reads the
     functional loss's ``*_network_params.*`` keys too.
@@ -229,7 +230,7 @@ def make_ppo_loss(cfg: Config, actor: ProbabilisticActor, critic: ValueOperator)
     loss_module = ClipPPOLoss(
         actor,
         critic,
-        functional=False,
+        functional=functional,
         clip_epsilon=cfg.loss.clip_epsilon,
         entropy_bonus=cfg.loss.entropy_coeff != 0,
         entropy_coeff=cfg.loss.entropy_coeff,

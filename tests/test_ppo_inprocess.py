@@ -188,7 +188,6 @@ def test_recipe_loss_steps_as_torchrl_functional_loss_and_loads_its_checkpoint(r
     the functional loss (``*_network_params.*`` keys) restores into it, and a wrong key still fails."""
     import copy
 
-    from torchrl.objectives import ClipPPOLoss
     from utils_common import load_checkpoint, load_config, save_checkpoint
     from utils_ppo import make_models, make_ppo_loss, make_target_env, make_update, ppo_epochs
     from variants import PPO_VARIANTS as VARIANTS
@@ -204,12 +203,8 @@ def test_recipe_loss_steps_as_torchrl_functional_loss_and_loads_its_checkpoint(r
     params = {}
     for functional in (False, True):
         a, c = copy.deepcopy(actor), copy.deepcopy(critic)
-        loss, advantage = make_ppo_loss(cfg, a, c)
-        if functional:  # TorchRL's default, the same settings otherwise
-            loss = ClipPPOLoss(
-                a, c, clip_epsilon=0.2, entropy_bonus=False, critic_coeff=0.25, loss_critic_type="l2", normalize_advantage=True
-            )
-            loss.set_keys(reward="train_reward")
+        loss, advantage = make_ppo_loss(cfg, a, c, functional=functional)  # True: TorchRL's default
+        assert loss.functional is functional
         optim = torch.optim.Adam(loss.parameters(), lr=1e-3)
         torch.manual_seed(5)
         ppo_epochs(cfg, data.clone(), advantage, loss, make_update(loss, optim, 0.5), optim, 0, 100)
