@@ -247,10 +247,20 @@ class RunRecord:
 
 
 def resume(cfg: Config, state: dict[str, Any], buffer: ReplayBuffer | None = None) -> int:
-    """Restores ``state`` (and ``buffer``) from ``checkpoint.resume`` if set; the frames done (0 for a fresh run)."""
+    """Restores ``state`` (and ``buffer``) from ``checkpoint.resume`` if set; the frames done (0 for a fresh run).
+
+    Raises:
+        SystemExit: the checkpoint already holds ``collector.total_frames`` frames or more and
+            ``eval.only`` is off (training on would run past the budget).
+    """
     if not cfg.checkpoint.resume:
         return 0
     frames, restored = load_checkpoint(cfg.checkpoint.resume, state, buffer)
+    if frames >= cfg.collector.total_frames and not cfg.eval.only:
+        raise SystemExit(
+            f"checkpoint.resume={cfg.checkpoint.resume} is at {frames} frames, collector.total_frames="
+            f"{cfg.collector.total_frames}: nothing left to train (raise collector.total_frames, or evaluate it with eval.only=true)"
+        )
     held = f" (buffer {'restored' if restored else 'empty'})" if buffer is not None else ""
     print(f"resumed from {cfg.checkpoint.resume} at {frames} frames{held}")
     return frames

@@ -224,3 +224,21 @@ def test_recipe_loss_steps_as_torchrl_functional_loss_and_loads_its_checkpoint(r
     torch.save(state, tmp_path / "broken.pt")
     with pytest.raises(RuntimeError, match="nonsense"):
         load_checkpoint(tmp_path / "broken.pt", {"loss": fresh})
+
+
+def test_resuming_a_checkpoint_at_its_budget_says_so_instead_of_training_on(recipes, tmp_path):
+    """A checkpoint already at ``collector.total_frames`` stops the run with a message naming both; ``eval.only`` still
+    loads it, and one below the budget resumes."""
+    from utils_common import load_config, resume, save_checkpoint
+    from variants import PPO_VARIANTS as VARIANTS
+
+    module = torch.nn.Linear(2, 1)
+    path = save_checkpoint(tmp_path, {"loss": module}, 4096)
+    base = [f"checkpoint.resume={path}", "env.name=SparseHopper"]
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", [*base, "collector.total_frames=4096"], VARIANTS)
+    with pytest.raises(SystemExit, match=r"is at 4096 frames, collector.total_frames=4096: nothing left to train"):
+        resume(cfg, {"loss": module})
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", [*base, "collector.total_frames=4096", "eval.only=true"], VARIANTS)
+    assert resume(cfg, {"loss": module}) == 4096
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", [*base, "collector.total_frames=8192"], VARIANTS)
+    assert resume(cfg, {"loss": module}) == 4096
