@@ -345,13 +345,16 @@ def evaluate(
     steps, each copy's first episode scored (a copy still running at the end is scored as it
     stands); as many rollouts as ``episodes`` needs. A single env plays its episodes one by one.
     Deterministic (the policy's mode) by default: ``eval/success_rate``, ``eval/return``,
-    ``eval/final_rm_state``. With ``sampled`` the actions are drawn from the policy instead
+    ``eval/final_rm_state`` and ``eval/termination_rate``, the share of episodes the env ended
+    (``terminated``) without success — for the MuJoCo robots, a fall (an unhealthy state); the other
+    failures ran to the time limit. With ``sampled`` the actions are drawn from the policy instead
     (``eval/sampled_...``); a gap between the two shows a policy that reaches the goal only with
     its exploration noise.
     """
     successes: list[float] = []
     returns: list[float] = []
     finals: list[float] = []
+    ended: list[float] = []
     accept = torch.tensor(accepting)
     mode = ExplorationType.RANDOM if sampled else ExplorationType.DETERMINISTIC
     with set_exploration_type(mode), torch.no_grad():
@@ -368,10 +371,13 @@ def evaluate(
             first = steps <= end.unsqueeze(-1)
             final = nxt["rm_state"].reshape(data.shape).gather(-1, end.unsqueeze(-1)).squeeze(-1)
             if accepting:
-                successes += torch.isin(final, accept).float().tolist()
+                success = torch.isin(final, accept)
             else:
                 u, u_next = data["rm_state"].reshape(data.shape), nxt["rm_state"].reshape(data.shape)
-                successes += ((loops(u, u_next, initial) * first).sum(-1) > 0).float().tolist()
+                success = (loops(u, u_next, initial) * first).sum(-1) > 0
+            terminated = nxt["terminated"].reshape(data.shape).gather(-1, end.unsqueeze(-1)).squeeze(-1)
+            successes += success.float().tolist()
+            ended += (terminated & ~success).float().tolist()
             returns += (nxt["reward"].reshape(data.shape) * first).sum(-1).tolist()
             finals += final.float().tolist()
     prefix = "eval/sampled_" if sampled else "eval/"
@@ -379,6 +385,7 @@ def evaluate(
         f"{prefix}success_rate": sum(successes[:episodes]) / episodes,
         f"{prefix}return": sum(returns[:episodes]) / episodes,
         f"{prefix}final_rm_state": sum(finals[:episodes]) / episodes,
+        f"{prefix}termination_rate": sum(ended[:episodes]) / episodes,
     }
 
 

@@ -242,3 +242,22 @@ def test_resuming_a_checkpoint_at_its_budget_says_so_instead_of_training_on(reci
     assert resume(cfg, {"loss": module}) == 4096
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", [*base, "collector.total_frames=8192"], VARIANTS)
     assert resume(cfg, {"loss": module}) == 4096
+
+
+def test_evaluation_counts_the_episodes_the_env_ended_without_success(recipes):
+    """``eval/termination_rate``: Hopper driven at full torque falls (the env terminates) in every
+    episode; HalfCheetah has no unhealthy state, so its failures all run to the time limit."""
+    from tensordict.nn import TensorDictModule
+    from utils_common import load_config
+    from utils_ppo import accepting_indices, evaluate, make_target_env
+    from variants import PPO_VARIANTS as VARIANTS
+
+    for name, n_obs, n_act, fell in (("SparseHopper", 11, 3, 1.0), ("SparseHalfCheetah", 17, 6, 0.0)):
+        cfg = load_config(RECIPES / "config_ppo_ant.yaml", [f"env.name={name}", "env.max_steps=300"], VARIANTS)
+        env = make_target_env(cfg, None, (torch.zeros(n_obs), torch.ones(n_obs)), 2, num_envs=3)
+        full_torque = TensorDictModule(lambda obs: torch.ones(*obs.shape[:-1], n_act), ["observation"], ["action"])
+        scored = evaluate(env, full_torque, 3, accepting_indices(cfg), max_steps=300)
+        assert scored["eval/success_rate"] == 0.0, name
+        assert scored["eval/termination_rate"] == fell, name
+        data = env.rollout(300, full_torque, break_when_any_done=False)  # read directly: every copy ends, or none
+        assert bool(data["next", "terminated"].any(-2).all()) == (fell == 1.0), name
