@@ -79,14 +79,16 @@ def test_ppo_ant_main_in_process(recipes, tmp_path):
 
 
 def test_target_kl_stops_the_passes_and_keeps_the_learning_rate_schedule(recipes, tmp_path):
-    """A KL target below any step's KL: each batch stops after its second mini-batch (the first is taken at the
-    old policy, KL 0), the optimiser takes 2 steps a batch instead of 8, the rate still falls to 0 over the frames."""
+    """A KL target above the first mini-batch's KL (taken at the old policy: 0 up to rounding, ~1e-7) and far below
+    the KL after one step at a large learning rate: each batch stops after its second mini-batch, the optimiser
+    takes 2 steps a batch instead of 8, the rate still falls to 0 over the frames."""
     import ppo_ant
 
     args = [
         "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=2", "loss.mini_batch_size=128",
         "env.num_envs=4", "env.max_steps=50", "eval.first=1024", "eval.interval=1024", "eval.episodes=1",
-        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "collector.num_workers=1", "loss.target_kl=1e-12",
+        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "collector.num_workers=1", "optim.lr=0.05",
+        "loss.target_kl=1e-5",
     ]  # fmt: skip
     ppo_ant.main(args)
     run = tmp_path / "SparseAnt-ppo-nrt-reward-s0"
@@ -96,8 +98,8 @@ def test_target_kl_stops_the_passes_and_keeps_the_learning_rate_schedule(recipes
         return [float(line.split(",")[1]) for line in (scalars / f"{name}.csv").read_text().splitlines()]
 
     assert column("epochs") == [1.0, 1.0]
-    assert all(kl > 1.5e-12 for kl in column("kl_approx"))
-    assert column("lr") == pytest.approx([3e-4 * 0.5, 0.0])
+    assert all(kl > 1.5e-5 for kl in column("kl_approx"))
+    assert column("lr") == pytest.approx([0.05 * 0.5, 0.0])
     optim_state = torch.load(run / "checkpoint.pt", weights_only=False)["optim"]["state"]
     assert {float(s["step"]) for s in optim_state.values()} == {4.0}  # 2 batches x 2 mini-batches
     with pytest.raises(SystemExit, match=r"loss.target_kl must be a positive number or null, got 0"):
