@@ -8,9 +8,12 @@ on it (GAE, then ``loss.ppo_epochs`` shuffled passes of 64-row mini-batches, eac
 * ``functional``: ``utils_ppo.make_ppo_loss(..., functional=True)``, TorchRL's default (the
   parameters held in ``TensorDictParams`` and swapped into the modules on each call), the recipe's
   other settings;
-* ``recipe``: ``utils_ppo.make_ppo_loss`` (``functional=False``).
+* ``td-output``: ``functional=False``, with the update of the recipe before the compiled region
+  returned a plain ``dict``: the loss module itself compiled, its ``TensorDict`` output detached
+  (:func:`td_output_update`);
+* ``recipe``: ``utils_ppo.make_ppo_loss`` (``functional=False``) and ``utils_ppo.make_update``.
 
-Before the timing both arms take one pass from the same networks and the same shuffles, and the
+Before the timing every arm takes one pass from the same networks and the same shuffles, and the
 script prints whether their parameters after it are equal (bit for bit). The arms then alternate
 over ``--rounds`` rounds; the table gives each arm's median and best ms per batch and per
 mini-batch step and the recipe's speed against ``functional``. One torch thread. No assertion is
@@ -25,11 +28,13 @@ from __future__ import annotations
 
 import argparse
 import copy
+import functools
 import statistics
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -52,16 +57,39 @@ from utils_ppo import (  # noqa: E402
 )
 from variants import PPO_VARIANTS  # noqa: E402
 
-ARMS = ("functional", "recipe")
+ARMS = ("functional", "td-output", "recipe")
+
+
+def td_output_update(
+    loss_module: ClipPPOLoss, optim: torch.optim.Optimizer, max_grad_norm: float
+) -> Callable[[TensorDictBase], TensorDictBase]:
+    """The recipe's update before its compiled region returned a ``dict``: the loss module compiled, its output detached."""
+    params = list(loss_module.parameters())
+    loss = torch.compile(loss_module)
+    terms: list[str] = []
+
+    def update(batch: TensorDictBase) -> TensorDictBase:
+        optim.zero_grad(set_to_none=True)
+        out = loss(batch)
+        if not terms:
+            terms.extend(key for key in out.keys() if key.startswith("loss_"))
+        functools.reduce(torch.add, [out.get(key) for key in terms]).backward()
+        torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
+        optim.step()
+        return out.detach()
+
+    return update
 
 
 def build(
     cfg: Config, actor: ProbabilisticActor, critic: ValueOperator, arm: str
-) -> tuple[ClipPPOLoss, GAE, torch.optim.Optimizer, Callable[[TensorDictBase], TensorDictBase]]:
+) -> tuple[ClipPPOLoss, GAE, torch.optim.Optimizer, Callable[[TensorDictBase], Any]]:
     """The arm's loss, GAE, optimiser and update on copies of ``actor`` and ``critic``."""
     actor, critic = copy.deepcopy(actor), copy.deepcopy(critic)
     loss, advantage = make_ppo_loss(cfg, actor, critic, functional=arm == "functional")
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.optim.lr, eps=1e-5, fused=True)
+    if arm == "td-output":
+        return loss, advantage, optim, td_output_update(loss, optim, cfg.optim.max_grad_norm)
     return loss, advantage, optim, make_update(loss, optim, cfg.optim.max_grad_norm, compile=True)
 
 
@@ -89,7 +117,7 @@ def main(argv: list[str] | None = None) -> None:
         torch.manual_seed(1)
         ppo_epochs(cfg, data.clone(), advantage, loss, update, optim, 0, 10**9)
         after[arm] = torch.cat([p.detach().flatten() for p in loss.parameters()])
-    same = torch.equal(after["functional"], after["recipe"])
+    same = all(torch.equal(after["functional"], after[arm]) for arm in ARMS)
     print(f"{args.task}, {args.frames} frames, {steps} mini-batch steps per batch, one thread")
     print(f"parameters after the first pass equal bit for bit: {'yes' if same else 'no'}")
     times: dict[str, list[float]] = {arm: [] for arm in ARMS}

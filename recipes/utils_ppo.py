@@ -245,28 +245,33 @@ def make_ppo_loss(
 
 def make_update(
     loss_module: ClipPPOLoss, optim: torch.optim.Optimizer, max_grad_norm: float, *, compile: bool = False
-) -> Callable[[TensorDictBase], TensorDictBase]:
+) -> Callable[[TensorDictBase], dict[str, torch.Tensor]]:
     """One gradient step on a mini-batch: the loss terms summed, backward, gradient-norm clipping, ``optim.step()``.
 
     With ``compile`` the loss module's forward goes through ``torch.compile`` (its backward is the
     compiled graph's backward); the sum, the clipping and the optimiser step stay eager, so changing
     the learning rate between steps costs no recompilation, and one compiled region (with one guard
-    check) runs per step. Compiled on the first mini-batch, again for a new mini-batch size. Returns
-    the detached loss terms.
+    check) runs per step. The compiled region returns the loss's entries as a plain ``dict`` rather
+    than a ``TensorDict`` (cheaper to rebuild on every call; why: docs/benchmarks.md). Compiled on the
+    first mini-batch, again for a new mini-batch size. Returns the detached loss entries by key.
     """
     params = list(loss_module.parameters())
-    loss = torch.compile(loss_module) if compile else loss_module
+
+    def entries(batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        return dict(loss_module(batch).items())
+
+    loss = torch.compile(entries) if compile else entries
     terms: list[str] = []  # the loss's "loss_*" keys, read from its first output
 
-    def update(batch: TensorDictBase) -> TensorDictBase:
+    def update(batch: TensorDictBase) -> dict[str, torch.Tensor]:
         optim.zero_grad(set_to_none=True)
         out = loss(batch)
         if not terms:
-            terms.extend(key for key in out.keys() if key.startswith("loss_"))
-        functools.reduce(torch.add, [out.get(key) for key in terms]).backward()
+            terms.extend(key for key in out if key.startswith("loss_"))
+        functools.reduce(torch.add, [out[key] for key in terms]).backward()
         torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
         optim.step()
-        return out.detach()
+        return {key: value.detach() for key, value in out.items()}
 
     return update
 
@@ -276,11 +281,11 @@ def ppo_epochs(
     data: TensorDictBase,
     advantage: GAE,
     loss_module: ClipPPOLoss,
-    update: Callable[[TensorDictBase], TensorDictBase],
+    update: Callable[[TensorDictBase], dict[str, torch.Tensor]],
     optim: torch.optim.Optimizer,
     updates: int,
     total_updates: int,
-) -> tuple[TensorDictBase, int, int]:
+) -> tuple[dict[str, torch.Tensor], int, int]:
     """``loss.ppo_epochs`` passes over one collected batch: GAE, then shuffled mini-batches of the flat batch.
 
     After each gradient step the learning rate decays linearly to 0 over ``total_updates`` (with
