@@ -44,9 +44,8 @@ import time
 from pathlib import Path
 
 import torch
-from torchrl.data import Unbounded
 from tensordict import TensorDictBase
-from torchrl.data import Composite
+from torchrl.data import Composite, Unbounded
 from torchrl.envs import Compose, EnvBase, GymEnv, StepCounter, Transform, TransformedEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 from torchrl.envs.utils import RandomPolicy, check_env_specs

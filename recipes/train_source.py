@@ -25,6 +25,7 @@ from torchrl_nrt.translation.artifact import SourceArtifact
 from torchrl_nrt.translation.potentials import potentials_from_rollout
 from torchrl_nrt.translation.tabular import TabularQ
 
+
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default="NChain-F", choices=[n for n in list_envs() if env_spec(n).state_keys])

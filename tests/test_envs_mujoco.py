@@ -103,8 +103,7 @@ def test_bare_task_without_rm_transforms():
 
 def test_a_fall_pays_the_translated_failure_penalty():
     from torchrl_nrt.envs import load_source, make_stacked_env
-    from torchrl_nrt.translation import match
-    from torchrl_nrt.translation import translate
+    from torchrl_nrt.translation import match, translate
 
     source, target = load_source("NChain-F"), load_rm("SparseHopper")
     table = translate(source.potentials, match(source.rm, target), target)

@@ -15,8 +15,7 @@ from torchrl.envs import TransformedEnv
 from torchrl_nrt.envs import load_rm, load_source
 from torchrl_nrt.testing import ScriptedLabelEnv, scripted_conditions
 from torchrl_nrt.transforms import RewardMachineStack
-from torchrl_nrt.translation import match
-from torchrl_nrt.translation import translate
+from torchrl_nrt.translation import match, translate
 
 AGENT_GAMMA = 0.99
 STEPS = 1000

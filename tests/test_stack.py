@@ -252,8 +252,8 @@ def test_scalar_labeler_reports_missing_and_misshapen_entries():
     from tensordict import TensorDict
 
     from torchrl_nrt.errors import LabelError, MissingEntryError
-    from torchrl_nrt.transforms.conditions import condition_from_dict
     from torchrl_nrt.transforms._scalar import ScalarLabeler
+    from torchrl_nrt.transforms.conditions import condition_from_dict
 
     scalar = ScalarLabeler([condition_from_dict({"key": "x", "op": ">", "value": 1.0})])
     with pytest.raises(MissingEntryError, match=r"LabelingTransform needs the entry 'x', which is missing; present: \['y'\]"):

@@ -19,7 +19,6 @@ from torchrl_nrt.testing import ScriptedLabelEnv, scripted_conditions
 from torchrl_nrt.transforms import (
     LabelingTransform,
     RewardMachineReward,
-    RewardMachineStateObservation,
     RewardMachineTransform,
 )
 

@@ -25,11 +25,11 @@ from torchrl_nrt.translation import (
     approximate_match,
     is_rm_isomorphic,
     match,
+    translate,
 )
 from torchrl_nrt.translation.artifact import SourceArtifact
 from torchrl_nrt.translation.matching import state_kinds, transition_graph
 from torchrl_nrt.translation.potentials import ProductValues, machine_values, potentials_from_rollout
-from torchrl_nrt.translation import translate
 
 from .strategies import machines
 
