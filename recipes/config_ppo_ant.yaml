@@ -50,6 +50,8 @@ optim:
 model:
   hidden: [64, 64]           # MLP sizes of actor and critic (tanh)
   default_scale: 1.0         # the actor's initial scale: a biased softplus with this value at 0 (before the tanh)
+  obs_norm: fixed            # fixed: standardised in the env by the statistics of 1,000 random-action steps |
+                             # running: by statistics that start there and merge every collected batch (in the networks)
 
 eval:
   first: 10240               # frames before the first evaluation (an early readout)

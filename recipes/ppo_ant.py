@@ -41,7 +41,8 @@ from utils_ppo import (
     make_target_env,
     make_update,
     maybe_translate,
-    observation_stats,
+    observation_norms,
+    policy_key,
     ppo_epochs,
     target_machine,
     train_metrics,
@@ -64,12 +65,12 @@ def main(argv: list[str]) -> dict[str, float]:
     num_states = len(target_machine(cfg)[0].states)
 
     # ---------------------------------------------------------------- envs: train copies and one copy per evaluation episode
-    stats = observation_stats(cfg, cfg.seed)  # a fixed observation normalisation shared by every env
+    stats, norm = observation_norms(cfg, cfg.seed)  # model.obs_norm: fixed in the envs, or running
     train_env = make_target_env(cfg, table, stats, cfg.seed, num_envs=cfg.env.num_envs)
     eval_env = make_target_env(cfg, table, stats, cfg.seed + 10_000, num_envs=cfg.eval.episodes)
 
     # ---------------------------------------------------------------- models, loss, optimiser
-    actor, critic = make_models(cfg, train_env)
+    actor, critic = make_models(cfg, train_env, norm)
     loss_module, advantage = make_ppo_loss(cfg, actor, critic)
     optim = torch.optim.Adam(loss_module.parameters(), lr=cfg.optim.lr, eps=1e-5, fused=True)
     compiled = compile_enabled(cfg)
@@ -103,6 +104,8 @@ def main(argv: list[str]) -> dict[str, float]:
         visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
         data["next", "train_reward"] = data["next", reward_key] * cfg.loss.reward_scale
         losses, updates, epochs = ppo_epochs(cfg, data, advantage, loss_module, update, optim, updates, total_updates)
+        if norm is not None:  # after the batch's passes: its own loss saw the statistics it was collected with
+            norm.update(data[policy_key(cfg)])
         collector.update_policy_weights_()
 
         metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_") or k == "kl_approx"})

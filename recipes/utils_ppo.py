@@ -37,6 +37,79 @@ from torchrl_nrt.translation import match, translate
 from torchrl_nrt.translation.artifact import SourceArtifact
 
 OBS_CLIP = 10.0  # the standardised observation is clipped to +-OBS_CLIP (as SB3's VecNormalize and CleanRL do)
+MIN_STD = 1e-6  # an observation entry whose standard deviation is below this keeps scale 1
+OBS_NORMS = ("fixed", "running")  # model.obs_norm
+
+
+def standard_scale(std: torch.Tensor) -> torch.Tensor:
+    """The divisor that standardises an observation entry: its std, or 1 where the std is below ``MIN_STD``.
+
+    An entry constant so far (e.g. a contact force that never fired) is not divided by a vanishing std,
+    so that a later non-zero value stays of its own size.
+
+    Examples:
+        >>> standard_scale(torch.tensor([2.0, 0.0, 1e-9]))
+        tensor([2., 1., 1.])
+    """
+    return torch.where(std < MIN_STD, torch.ones_like(std), std)
+
+
+class RunningNorm(nn.Module):
+    """Standardises the first ``width`` input features with running statistics (clipped to ``±clip``), passes the rest.
+
+    The networks' first layer under ``model.obs_norm=running``: the env hands out the raw observation
+    (followed, for the variants that see it, by the RM state one-hot, which is passed through), and
+    the statistics are the module's buffers ``mean``, ``var`` and ``count``, so they travel with the
+    policy's weights (the collector's weight update, checkpoints, the evaluation env's rollouts). They
+    change only through :meth:`update`, which merges a batch's mean and variance into them (Chan et
+    al.'s rule for combining two samples: the result equals the statistics of all samples seen, with
+    the initial ones counted as ``count`` samples). Each entry is divided by :func:`standard_scale`
+    of its std.
+
+    Args:
+        mean: initial mean of the ``width`` normalised features.
+        std: initial standard deviation (same shape).
+        count: how many samples the initial statistics stand for.
+        clip: the standardised features are clipped to ``[-clip, clip]``.
+
+    Examples:
+        >>> norm = RunningNorm(torch.zeros(2), torch.ones(2), count=1)
+        >>> norm.update(torch.tensor([[2.0, 4.0], [4.0, 8.0], [6.0, 12.0]]))
+        >>> norm.mean, norm.count
+        (tensor([3., 6.]), tensor(4.))
+        >>> norm(torch.tensor([[3.0, 6.0, 1.0]]))  # the third feature (an RM one-hot entry) passes through
+        tensor([[0., 0., 1.]])
+    """
+
+    def __init__(self, mean: torch.Tensor, std: torch.Tensor, count: float, clip: float = OBS_CLIP) -> None:
+        super().__init__()
+        self.register_buffer("mean", mean.detach().clone().float())
+        self.register_buffer("var", std.detach().clone().float() ** 2)
+        self.register_buffer("count", torch.tensor(float(count)))
+        self.width = mean.shape[-1]
+        self.clip = clip
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x`` with its first ``width`` features standardised and clipped."""
+        z = ((x[..., : self.width] - self.mean) / standard_scale(self.var.sqrt())).clamp(-self.clip, self.clip)
+        return torch.cat([z, x[..., self.width :]], -1) if x.shape[-1] > self.width else z
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor) -> None:
+        """Merges the samples of ``x`` (any leading shape; its first ``width`` features) into the statistics."""
+        x = x.reshape(-1, x.shape[-1])[:, : self.width].to(self.mean.dtype)
+        n = x.shape[0]
+        total = self.count + n
+        delta = x.mean(0) - self.mean
+        squares = self.var * self.count + x.var(0, unbiased=False) * n + delta**2 * self.count * n / total
+        self.mean += delta * n / total
+        self.var.copy_(squares / total)
+        self.count.copy_(total)
+
+
+def running_norm(actor: nn.Module) -> RunningNorm | None:
+    """The actor's :class:`RunningNorm` (shared with its critic), or ``None`` under ``model.obs_norm=fixed``."""
+    return next((m for m in actor.modules() if isinstance(m, RunningNorm)), None)
 
 
 def uses_crm(variant: str) -> bool:
@@ -132,7 +205,8 @@ def make_target_env(
 ) -> TransformedEnv:
     """The target env with the variant's transforms: the fused RM stack, normalised observation, RM observation.
 
-    The observation is standardised with ``obs_stats`` and clipped to ``[-OBS_CLIP, OBS_CLIP]``.
+    The observation is standardised with ``obs_stats`` and clipped to ``[-OBS_CLIP, OBS_CLIP]``;
+    ``obs_stats=None`` leaves it raw (``model.obs_norm=running``: the networks standardise it).
 
     ``num_envs`` > 1 steps that many copies in one process (batch size ``[num_envs]``).
     """
@@ -146,30 +220,48 @@ def make_target_env(
         cfg.env.name, table, one_hot=one_hot, write_labels=crm, write_env_terminated=crm, seed=seed, **machine, **options
     )
     env.append_transform(DoubleToFloat(in_keys=["observation"]))
-    norm = ObservationNorm(in_keys=["observation"], standard_normal=True)
-    env.append_transform(norm)
     if obs_stats is not None:
+        norm = ObservationNorm(in_keys=["observation"], standard_normal=True)
+        env.append_transform(norm)
         norm.loc, norm.scale = obs_stats[0].clone(), obs_stats[1].clone()
-    env.append_transform(ClipTransform(in_keys=["observation"], low=-OBS_CLIP, high=OBS_CLIP))
+        env.append_transform(ClipTransform(in_keys=["observation"], low=-OBS_CLIP, high=OBS_CLIP))
     if one_hot:
         env.append_transform(policy_observation())
     env.append_transform(RewardSum(in_keys=["reward"], out_keys=["episode_reward"]))
     return env
 
 
+def observation_norms(
+    cfg: Config, seed: int, steps: int = 1000
+) -> tuple[tuple[torch.Tensor, torch.Tensor] | None, RunningNorm | None]:
+    """The env's fixed observation standardisation and the networks' running one, by ``model.obs_norm``.
+
+    Both start from :func:`observation_stats` (``steps`` random-action steps on ``seed``): ``fixed``
+    gives the statistics for :func:`make_target_env` and no module; ``running`` gives no env
+    statistics (the env's observation stays raw) and a :class:`RunningNorm` for :func:`make_models`
+    that counts the sample as ``steps`` observations, updated from every collected batch.
+
+    Raises:
+        SystemExit: ``model.obs_norm`` is neither ``fixed`` nor ``running``.
+    """
+    mode = cfg.model.get("obs_norm", "fixed")
+    if mode not in OBS_NORMS:
+        raise SystemExit(f"model.obs_norm must be one of {', '.join(OBS_NORMS)}, got {mode!r}")
+    stats = observation_stats(cfg, seed, steps)
+    return (None, RunningNorm(*stats, count=steps)) if mode == "running" else (stats, None)
+
+
 def observation_stats(cfg: Config, seed: int, steps: int = 1000) -> tuple[torch.Tensor, torch.Tensor]:
     """Mean and scale of the observation under random actions, for a fixed normalisation shared by all envs.
 
-    The scale is the sample's standard deviation; an entry constant in the sample (std below
-    ``1e-6``, e.g. a contact force that never fired) keeps scale 1, so that a later non-zero value
-    is not divided by a vanishing std.
+    The scale is the sample's standard deviation through :func:`standard_scale` (an entry constant in
+    the sample keeps scale 1).
     """
     env = make_env(cfg.env.name, seed=seed, rm_transforms=False, **env_options(cfg))
     env.append_transform(DoubleToFloat(in_keys=["observation"]))
     obs = env.rollout(steps, break_when_any_done=False)["next", "observation"]
     env.close()
-    std = obs.std(0)
-    return obs.mean(0), torch.where(std < 1e-6, torch.ones_like(std), std)
+    return obs.mean(0), standard_scale(obs.std(0))
 
 
 def policy_key(cfg: Config) -> str:
@@ -177,8 +269,14 @@ def policy_key(cfg: Config) -> str:
     return "policy_observation" if uses_rm_observation(cfg.variant) else "observation"
 
 
-def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, ValueOperator]:
-    """Tanh-normal actor and value critic, MLPs with orthogonal init (as TorchRL's MuJoCo PPO recipe)."""
+def make_models(
+    cfg: Config, env: TransformedEnv, norm: RunningNorm | None = None
+) -> tuple[ProbabilisticActor, ValueOperator]:
+    """Tanh-normal actor and value critic, MLPs with orthogonal init (as TorchRL's MuJoCo PPO recipe).
+
+    With ``norm`` (``model.obs_norm=running``) both networks begin with that one module, so the actor
+    and the critic see the same standardised input.
+    """
     key = policy_key(cfg)
     n_obs = env.observation_spec[key].shape[-1]
     action_spec = env.full_action_spec_unbatched["action"]  # unbatched: the same bounds for every env copy
@@ -194,6 +292,8 @@ def make_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, V
             if isinstance(layer, nn.Linear):
                 nn.init.orthogonal_(layer.weight, gain)
                 layer.bias.data.zero_()
+    if norm is not None:
+        actor_net, critic_net = nn.Sequential(norm, *actor_net), nn.Sequential(norm, critic_net)
     actor = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=[key], out_keys=["loc", "scale"]),
         in_keys=["loc", "scale"],

@@ -57,6 +57,76 @@ def test_observation_normalisation_keeps_unseen_entries_unscaled_and_clips(recip
     assert float(clipped.abs().max()) == OBS_CLIP
 
 
+def test_running_norm_holds_the_statistics_of_every_sample_merged(recipes):
+    """Merging batches one by one gives the mean and variance of all samples together (the initial
+    statistics counted as their sample); an entry with a vanishing std keeps scale 1; the output is
+    clipped; features past ``width`` (an RM one-hot) pass through untouched."""
+    from utils_ppo import OBS_CLIP, RunningNorm
+
+    gen = torch.Generator().manual_seed(0)
+    samples = [torch.randn(n, 3, generator=gen, dtype=torch.float64) * 4 + 2 for n in (50, 7, 300, 1)]
+    first = samples[0]
+    norm = RunningNorm(first.mean(0), first.var(0, unbiased=False).sqrt(), count=len(first))
+    for batch in samples[1:]:
+        norm.update(batch.reshape(-1, 1, 3) if len(batch) > 1 else batch)  # any leading shape
+    every = torch.cat(samples)
+    assert float(norm.count) == len(every)
+    torch.testing.assert_close(norm.mean, every.mean(0).float())
+    torch.testing.assert_close(norm.var, every.var(0, unbiased=False).float())
+    x = torch.cat([every[:5].float(), torch.eye(5)[:, :2]], -1)  # two one-hot features after the three
+    out = norm(x)
+    torch.testing.assert_close(out[:, :3], (x[:, :3] - norm.mean) / norm.var.sqrt())
+    assert torch.equal(out[:, 3:], x[:, 3:])
+    # a constant entry (std 0) is divided by 1, and a far value is clipped
+    flat = RunningNorm(torch.tensor([5.0, 0.0]), torch.tensor([0.0, 1e-3]), count=10)
+    assert torch.equal(flat(torch.tensor([[6.0, 1.0]])), torch.tensor([[1.0, OBS_CLIP]]))
+
+
+def test_running_obs_norm_reaches_the_worker_processes_with_the_weights(recipes):
+    """Under ``model.obs_norm=running`` the env's observation is raw, both networks share one RunningNorm,
+    and after ``update`` the collector's worker processes act on the new statistics (the stored actor
+    outputs equal the learner's actor on the stored observations)."""
+    import functools
+
+    from torchrl.envs import ClipTransform, ObservationNorm
+    from utils_common import copies_per_worker, load_config, make_collector
+    from utils_ppo import make_models, make_target_env, observation_norms, running_norm
+    from variants import PPO_VARIANTS as VARIANTS
+
+    overrides = ["env.name=SparseHalfCheetah", "env.max_steps=50", "env.num_envs=4", "collector.num_workers=2"]
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", [*overrides, "model.obs_norm=running"], VARIANTS)
+    stats, norm = observation_norms(cfg, 0, steps=100)
+    assert stats is None and float(norm.count) == 100
+    make = functools.partial(make_target_env, cfg, None, stats, cfg.seed, num_envs=copies_per_worker(cfg))
+    env = make()
+    assert not any(isinstance(step, (ObservationNorm, ClipTransform)) for step in env.transform)  # raw observation
+    torch.manual_seed(0)
+    actor, critic = make_models(cfg, env, norm)
+    assert running_norm(actor) is norm and running_norm(critic) is norm
+    collector = make_collector(cfg, make, env, actor, frames_per_batch=64, total_frames=128)
+    try:
+        batches = iter(collector)
+        data = next(batches)
+        before = norm.mean.clone()
+        norm.update(data["observation"])
+        assert not torch.equal(norm.mean, before)
+        collector.update_policy_weights_()
+        data = next(batches)
+    finally:
+        collector.shutdown()
+    with torch.no_grad():
+        mine = actor.module[0](data.select("observation").clone())["loc"]
+        torch.testing.assert_close(data["loc"], mine)
+        norm.mean.copy_(before)  # the statistics before the update give other outputs
+        assert not torch.allclose(data["loc"], actor.module[0](data.select("observation").clone())["loc"])
+    fixed = load_config(RECIPES / "config_ppo_ant.yaml", overrides, VARIANTS)
+    fixed_stats, no_norm = observation_norms(fixed, 0, 100)
+    assert fixed_stats is not None and no_norm is None
+    assert running_norm(make_models(fixed, make_target_env(fixed, None, fixed_stats, 0))[0]) is None
+    with pytest.raises(SystemExit, match=r"model.obs_norm must be one of fixed, running, got 'vec'"):
+        observation_norms(load_config(RECIPES / "config_ppo_ant.yaml", ["model.obs_norm=vec"], VARIANTS), 0)
+
+
 def test_ppo_ant_main_in_process(recipes, tmp_path):
     import ppo_ant
 
@@ -76,6 +146,25 @@ def test_ppo_ant_main_in_process(recipes, tmp_path):
     # the learning rate fell linearly over the 2 batches x 2 epochs x 4 mini-batches
     lr = [float(line.split(",")[1]) for line in (run / run.name / "scalars" / "train" / "lr.csv").read_text().splitlines()]
     assert lr == pytest.approx([3e-4 * 0.5, 0.0])
+
+
+def test_ppo_ant_main_with_running_obs_norm_counts_every_frame_and_checkpoints_it(recipes, tmp_path):
+    """``model.obs_norm=running`` through the whole recipe (RM one-hot passed through): the statistics
+    merge each collected batch once, after its passes, and are saved with the networks."""
+    import ppo_ant
+
+    args = [
+        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=1", "loss.mini_batch_size=256",
+        "env.num_envs=4", "env.max_steps=50", "eval.first=1024", "eval.interval=1024", "eval.episodes=2",
+        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "variant=ppo-nrt-rm-reward",
+        "collector.num_workers=1", "model.obs_norm=running",
+    ]  # fmt: skip
+    ppo_ant.main(args)
+    checkpoint = torch.load(tmp_path / "SparseAnt-ppo-nrt-rm-reward-s0" / "checkpoint.pt", weights_only=False)
+    counts = {k: float(v) for k, v in checkpoint["loss"].items() if k.endswith(".count")}
+    assert counts and set(counts.values()) == {1000 + 1024}, counts  # 1,000 random-action steps, then 2 batches of 512
+    means = [v for k, v in checkpoint["loss"].items() if k.endswith(".mean")]
+    assert all(m.shape == (105,) for m in means)  # Ant's 105 observation entries, not the RM one-hot
 
 
 def test_target_kl_stops_the_passes_and_keeps_the_learning_rate_schedule(recipes, tmp_path):
