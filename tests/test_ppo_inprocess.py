@@ -154,10 +154,10 @@ def test_ppo_ant_main_with_running_obs_norm_counts_every_frame_and_checkpoints_i
     import ppo_ant
 
     args = [
-        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=1", "loss.mini_batch_size=256",
-        "env.num_envs=4", "env.max_steps=50", "eval.first=1024", "eval.interval=1024", "eval.episodes=2",
-        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "variant=ppo-nrt-rm-reward",
-        "collector.num_workers=1", "model.obs_norm=running",
+        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=1",
+        "loss.mini_batch_size=256", "env.num_envs=4", "env.max_steps=50", "eval.first=1024", "eval.interval=1024",
+        "eval.episodes=2", "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false",
+        "variant=ppo-nrt-rm-reward", "collector.num_workers=1", "model.obs_norm=running",
     ]  # fmt: skip
     ppo_ant.main(args)
     checkpoint = torch.load(tmp_path / "SparseAnt-ppo-nrt-rm-reward-s0" / "checkpoint.pt", weights_only=False)

@@ -253,8 +253,9 @@ def make_stacked_env(
         rm: a machine replacing the shipped one (with ``conditions``; see :func:`make_env`).
         conditions: the labeler conditions of ``rm`` (with ``rm``).
         one_hot: also write the one-hot RM state (``"rm_state_onehot"``).
-        write_labels, write_env_terminated: also write the labels and the env's own ``terminated``
-            (what :class:`~torchrl_nrt.replay.CounterfactualReplayBuffer` reads from stored data).
+        write_labels: also write the labels (what
+            :class:`~torchrl_nrt.replay.CounterfactualReplayBuffer` reads from stored data).
+        write_env_terminated: also write the env's own ``terminated`` (read by the same buffer).
         **options: the env's own options (see each builder's docstring).
 
     Raises:

@@ -100,6 +100,7 @@ class SparseGoalReward(Transform):
         raise NotImplementedError(f"{type(self).__name__} only runs inside a TransformedEnv")
 
     def extra_repr(self) -> str:
+        """The goal, its reward and the control key, for the module's repr."""
         return f"goal={self.goal}, goal_reward={self.goal_reward}, control_key={self.control_key!r}"
 
 

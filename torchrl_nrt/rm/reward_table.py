@@ -265,9 +265,9 @@ class RewardTable(nn.Module):
         return out + shaped
 
     def step_constants(self, source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """``[T, 2]``: :meth:`reward` of each transition with the env's terms at 0, for a step that does
-        not (column 0) or does (column 1) end the episode.
+        """``[T, 2]``: :meth:`reward` of each transition with the env's terms at 0.
 
+        Column 0 is for a step that does not end the episode, column 1 for one that does.
         A transition fixes the state it leaves (``source[t]``) and enters (``target[t]``), so this is the
         whole reward but ``control_coef·control + forward_coef·forward``: the single-env path of the
         stack reads it from here instead of computing the formula again.
@@ -325,6 +325,7 @@ class RewardTable(nn.Module):
         )
 
     def extra_repr(self) -> str:
+        """The table's sizes, discount and terminal-potential mode, for the module's repr."""
         return (
             f"transitions={self.num_transitions}, states={self.num_states}, gamma={self.gamma}, "
             f"terminal_potential={self.terminal_potential!r}"

@@ -257,11 +257,13 @@ class RewardMachineStack(Compose):
         return tensordict, tensordict_
 
     def transform_env_batch_size(self, batch_size: torch.Size) -> torch.Size:
+        """The env's batch size, unchanged by the stack's own stages."""
         if len(self.transforms) != self._own:
             return super().transform_env_batch_size(batch_size)
         return batch_size
 
     def transform_env_device(self, device: torch.device) -> torch.device:
+        """The env's device, unchanged by the stack's own stages."""
         if len(self.transforms) != self._own:
             return super().transform_env_device(device)
         return device

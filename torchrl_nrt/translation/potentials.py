@@ -84,6 +84,8 @@ def potentials_from_rollout(
             ``value_key`` (a TorchRL ``ValueOperator`` does).
         rm: the source machine.
         gamma: the discount of the value function (kept with the potentials).
+        state_key: the entry of ``data`` holding the RM state index.
+        value_key: the entry of ``value``'s tensordict output holding ``V``.
 
     Raises:
         NRTError: the data lacks ``state_key`` or the values do not match its shape.
