@@ -31,6 +31,8 @@ loss:
   entropy_coeff: 0.01        # discrete actions: a little entropy keeps exploring
   loss_critic_type: l2
   reward_scale: 1.0          # factor on the training reward (value-target scale)
+  reward_norm: false         # true: rewards over the running std of their discounted return (SB3's VecNormalize
+                             # norm_reward, unclipped), after reward_scale
   normalize_advantage: true  # standardise the advantages of each mini-batch (false: raw GAE advantages)
   ppo_epochs: 4
   mini_batch_size: 256

@@ -40,11 +40,13 @@ from utils_ppo import (
     accepting_indices,
     evaluation,
     make_ppo_loss,
+    make_reward_norm,
     make_update,
     maybe_translate,
     ppo_epochs,
     target_machine,
     train_metrics,
+    training_reward,
     uses_translation,
 )
 from utils_sign import make_sign_env, make_sign_models
@@ -75,7 +77,8 @@ def main(argv: list[str]) -> dict[str, float]:
     compiled = compile_enabled(cfg)
     update = make_update(loss_module, optim, cfg.optim.max_grad_norm, compile=compiled)
 
-    state = {"loss": loss_module, "optim": optim}
+    reward_norm = make_reward_norm(cfg)  # None unless loss.reward_norm
+    state = {"loss": loss_module, "optim": optim} | ({"reward_norm": reward_norm} if reward_norm is not None else {})
     frames = resume(cfg, state)
     if cfg.eval.only:
         return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, actor, accepting))
@@ -101,11 +104,13 @@ def main(argv: list[str]) -> dict[str, float]:
         frames += data.numel()
         metrics = train_metrics(data, num_states, accepting, table is not None)
         visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
-        data["next", "train_reward"] = data["next", reward_key] * cfg.loss.reward_scale
+        training_reward(data, data["next", reward_key], cfg, reward_norm)  # loss.reward_scale, loss.reward_norm
         losses, updates, epochs = ppo_epochs(cfg, data, advantage, loss_module, update, optim, updates, total_updates)
         collector.update_policy_weights_()
 
         metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_") or k == "kl_approx"})
+        if reward_norm is not None:
+            metrics["train/reward_norm_scale"] = reward_norm.scale()
         metrics["train/epochs"] = epochs  # fewer than loss.ppo_epochs when loss.target_kl stopped the passes
         metrics.update({"train/lr": optim.param_groups[0]["lr"], "rm/coverage": float(visited.float().mean())})
         metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})

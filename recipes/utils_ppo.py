@@ -107,6 +107,90 @@ class RunningNorm(nn.Module):
         self.count.copy_(total)
 
 
+class ReturnNorm(nn.Module):
+    """Divides rewards by the running standard deviation of their discounted return (``loss.reward_norm``).
+
+    Stable-Baselines3's ``VecNormalize(norm_reward=True)`` rule without its clipping: for each env
+    copy (a row of the collected batch) the return ``g <- gamma * g + r`` runs over the batch's steps
+    and on into the next batch (buffer ``returns``), set to 0 after every step that ends an episode;
+    each batch's returns are merged into a one-feature :class:`RunningNorm` (from no samples), and
+    the batch's rewards are divided by its std (:func:`standard_scale`). One positive factor on all
+    rewards of a batch keeps the order of every policy's return, so the task is unchanged; a clip
+    would not keep it (it would cap the goal's reward against the shaping). The buffers ride the
+    checkpoint with the loss.
+
+    Args:
+        num_envs: env copies, the rows of a collected batch of shape ``[*rows, steps]``.
+        gamma: the discount of the return.
+
+    Examples:
+        >>> norm = ReturnNorm(num_envs=1, gamma=0.5)
+        >>> reward = torch.tensor([[[2.0], [2.0], [2.0]]])  # one copy, three steps
+        >>> done = torch.tensor([[[False], [True], [False]]])
+        >>> norm(reward, done).squeeze()  # returns 2, 3, 2 (0 after the second step's done): std sqrt(2/9)
+        tensor([4.2426, 4.2426, 4.2426])
+        >>> norm.returns, norm.stats.count
+        (tensor([2.]), tensor(3.))
+    """
+
+    def __init__(self, num_envs: int, gamma: float) -> None:
+        super().__init__()
+        self.register_buffer("returns", torch.zeros(num_envs))
+        self.stats = RunningNorm(torch.zeros(1), torch.ones(1), count=0)
+        self.gamma = gamma
+
+    @torch.no_grad()
+    def forward(self, reward: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
+        """``reward`` (shape ``[*rows, steps, 1]``) over the return std, after merging the batch's returns.
+
+        Raises:
+            ValueError: the batch's rows are not ``num_envs`` (naming both shapes).
+        """
+        steps = reward.shape[-2]
+        rows = reward.reshape(-1, steps)
+        if rows.shape[0] != self.returns.numel():
+            raise ValueError(
+                f"ReturnNorm holds returns for {self.returns.numel()} env copies, got a reward batch of shape "
+                f"{tuple(reward.shape)} ({rows.shape[0]} rows of {steps} steps)"
+            )
+        ended = done.reshape(-1, steps)
+        returns = torch.empty_like(rows)
+        g = self.returns.to(rows.dtype)
+        for t in range(steps):
+            g = g * self.gamma + rows[:, t]
+            returns[:, t] = g
+            g = g.masked_fill(ended[:, t], 0.0)
+        self.returns.copy_(g)
+        self.stats.update(returns.reshape(-1, 1))
+        return reward / standard_scale(self.stats.var.sqrt())
+
+    def scale(self) -> float:
+        """The factor the last batch's rewards were multiplied by."""
+        return float(1 / standard_scale(self.stats.var.sqrt()))
+
+
+def make_reward_norm(cfg: Config) -> ReturnNorm | None:
+    """A :class:`ReturnNorm` for ``env.num_envs`` copies (1 without the key) under ``loss.reward_norm``, else None."""
+    if not cfg.loss.reward_norm:
+        return None
+    return ReturnNorm(cfg.env.get("num_envs", 1), cfg.loss.gamma)
+
+
+def training_reward(data: TensorDictBase, reward: torch.Tensor, cfg: Config, norm: ReturnNorm | None) -> None:
+    """Writes ``("next", "train_reward")``, the loss's reward: ``reward`` times ``loss.reward_scale``, then ``norm``.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> from omegaconf import OmegaConf
+        >>> data = TensorDict({("next", "done"): torch.zeros(1, 2, 1, dtype=torch.bool)}, [1, 2])
+        >>> training_reward(data, torch.ones(1, 2, 1), OmegaConf.create({"loss": {"reward_scale": 0.5}}), None)
+        >>> data["next", "train_reward"].squeeze()
+        tensor([0.5000, 0.5000])
+    """
+    reward = reward * cfg.loss.reward_scale
+    data["next", "train_reward"] = reward if norm is None else norm(reward, data["next", "done"])
+
+
 def running_norm(actor: nn.Module) -> RunningNorm | None:
     """The actor's :class:`RunningNorm` (shared with its critic), or ``None`` under ``model.obs_norm=fixed``."""
     return next((m for m in actor.modules() if isinstance(m, RunningNorm)), None)

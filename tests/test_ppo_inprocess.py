@@ -167,6 +167,72 @@ def test_ppo_ant_main_with_running_obs_norm_counts_every_frame_and_checkpoints_i
     assert all(m.shape == (105,) for m in means)  # Ant's 105 observation entries, not the RM one-hot
 
 
+def test_return_norm_divides_by_the_std_of_every_return_so_far_carried_across_batches(recipes):
+    """Two batches of a random reward/done stream on 3 copies: the second batch comes out as its rewards
+    over the population std of all returns of both batches, each copy's return run step by step over
+    the stream and set to 0 after a done."""
+    from utils_ppo import ReturnNorm
+
+    gen = torch.Generator().manual_seed(3)
+    gamma, envs, steps = 0.9, 3, 7
+    rewards = torch.randn(2, envs, steps, 1, generator=gen) * 5
+    dones = torch.rand(2, envs, steps, 1, generator=gen) < 0.2
+    norm = ReturnNorm(envs, gamma)
+    norm(rewards[0], dones[0])
+    out = norm(rewards[1], dones[1])
+
+    returns, last = [], []
+    for e in range(envs):
+        g = 0.0
+        for r, d in zip(torch.cat([rewards[0, e], rewards[1, e]]).flatten().tolist(),
+                        torch.cat([dones[0, e], dones[1, e]]).flatten().tolist(), strict=True):  # fmt: skip
+            g = gamma * g + r
+            returns.append(g)
+            g = 0.0 if d else g
+        last.append(g)
+    std = torch.tensor(returns, dtype=torch.float64).std(unbiased=False)
+    assert torch.allclose(out.double(), rewards[1].double() / std, rtol=1e-5)
+    assert norm.returns.tolist() == pytest.approx(last, rel=1e-5)
+    assert float(norm.stats.count) == 2 * envs * steps
+    assert norm.scale() == pytest.approx(float(1 / std), rel=1e-5)
+
+
+def test_return_norm_and_its_key_reject_what_they_cannot_use(recipes):
+    from utils_common import load_config
+    from utils_ppo import ReturnNorm, make_reward_norm
+    from variants import PPO_VARIANTS
+
+    message = (
+        r"ReturnNorm holds returns for 4 env copies, "
+        r"got a reward batch of shape \(8, 5, 1\) \(8 rows of 5 steps\)"
+    )
+    with pytest.raises(ValueError, match=message):
+        ReturnNorm(4, 0.99)(torch.zeros(8, 5, 1), torch.zeros(8, 5, 1, dtype=torch.bool))
+    with pytest.raises(SystemExit, match=r"loss.reward_norm takes true/false, got a string 'yes please'"):
+        load_config(RECIPES / "config_ppo_ant.yaml", ["loss.reward_norm=yes please"], PPO_VARIANTS)
+    assert make_reward_norm(load_config(RECIPES / "config_ppo_ant.yaml", [], PPO_VARIANTS)) is None
+
+
+def test_ppo_ant_main_with_reward_norm_merges_every_return_and_checkpoints_them(recipes, tmp_path):
+    """``loss.reward_norm=true`` through the recipe: every collected frame's return is merged once,
+    the per-copy returns and the statistics are saved, and the factor is logged each batch."""
+    import ppo_ant
+
+    args = [
+        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=1",
+        "loss.mini_batch_size=256", "env.num_envs=4", "env.max_steps=50", "eval.first=1024", "eval.interval=1024",
+        "eval.episodes=2", "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false",
+        "collector.num_workers=1", "loss.reward_norm=true",
+    ]  # fmt: skip
+    ppo_ant.main(args)
+    run = tmp_path / "SparseAnt-ppo-nrt-reward-s0"
+    saved = torch.load(run / "checkpoint.pt", weights_only=False)["reward_norm"]
+    assert float(saved["stats.count"]) == 1024 and saved["returns"].shape == (4,)
+    scales = (run / run.name / "scalars" / "train" / "reward_norm_scale.csv").read_text().splitlines()
+    factors = [float(line.split(",")[1]) for line in scales]
+    assert len(factors) == 2 and factors[-1] == pytest.approx(float(1 / saved["stats.var"].sqrt()))
+
+
 def test_target_kl_stops_the_passes_and_keeps_the_learning_rate_schedule(recipes, tmp_path):
     """A KL target above the first mini-batch's KL (taken at the old policy: 0 up to rounding, ~1e-7) and far below
     the KL after one step at a large learning rate: each batch stops after its second mini-batch, the optimiser
