@@ -104,13 +104,11 @@ def main(argv: list[str]) -> dict[str, float]:
         frames += data.numel()
         metrics = train_metrics(data, num_states, accepting, table is not None)
         visited |= torch.bincount(data["next", "rm_state"].reshape(-1), minlength=num_states) > 0
-        training_reward(data, data["next", reward_key], cfg, reward_norm)  # loss.reward_scale, loss.reward_norm
+        metrics.update(training_reward(data, data["next", reward_key], cfg, reward_norm))  # reward_scale, reward_norm
         losses, updates, epochs = ppo_epochs(cfg, data, advantage, loss_module, update, optim, updates, total_updates)
         collector.update_policy_weights_()
 
         metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_") or k == "kl_approx"})
-        if reward_norm is not None:
-            metrics["train/reward_norm_scale"] = reward_norm.scale()
         metrics["train/epochs"] = epochs  # fewer than loss.ppo_epochs when loss.target_kl stopped the passes
         metrics.update({"train/lr": optim.param_groups[0]["lr"], "rm/coverage": float(visited.float().mean())})
         metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})

@@ -162,11 +162,15 @@ class ReturnNorm(nn.Module):
             g = g.masked_fill(ended[:, t], 0.0)
         self.returns.copy_(g)
         self.stats.update(returns.reshape(-1, 1))
-        return reward / standard_scale(self.stats.var.sqrt())
+        return reward / self.std()
+
+    def std(self) -> torch.Tensor:
+        """The return std the rewards are divided by (:func:`standard_scale` of the statistics' std)."""
+        return standard_scale(self.stats.var.sqrt())
 
     def scale(self) -> float:
         """The factor the last batch's rewards were multiplied by."""
-        return float(1 / standard_scale(self.stats.var.sqrt()))
+        return float(1 / self.std())
 
 
 def make_reward_norm(cfg: Config) -> ReturnNorm | None:
@@ -176,19 +180,29 @@ def make_reward_norm(cfg: Config) -> ReturnNorm | None:
     return ReturnNorm(cfg.env.get("num_envs", 1), cfg.loss.gamma)
 
 
-def training_reward(data: TensorDictBase, reward: torch.Tensor, cfg: Config, norm: ReturnNorm | None) -> None:
+def training_reward(
+    data: TensorDictBase, reward: torch.Tensor, cfg: Config, norm: ReturnNorm | None
+) -> dict[str, float]:
     """Writes ``("next", "train_reward")``, the loss's reward: ``reward`` times ``loss.reward_scale``, then ``norm``.
+
+    Returns the metrics to log: ``train/reward_norm_scale`` (the factor ``norm`` applied) with a
+    ``norm``, else none.
 
     Examples:
         >>> from tensordict import TensorDict
         >>> from omegaconf import OmegaConf
         >>> data = TensorDict({("next", "done"): torch.zeros(1, 2, 1, dtype=torch.bool)}, [1, 2])
         >>> training_reward(data, torch.ones(1, 2, 1), OmegaConf.create({"loss": {"reward_scale": 0.5}}), None)
+        {}
         >>> data["next", "train_reward"].squeeze()
         tensor([0.5000, 0.5000])
     """
     reward = reward * cfg.loss.reward_scale
-    data["next", "train_reward"] = reward if norm is None else norm(reward, data["next", "done"])
+    if norm is None:
+        data["next", "train_reward"] = reward
+        return {}
+    data["next", "train_reward"] = norm(reward, data["next", "done"])
+    return {"train/reward_norm_scale": norm.scale()}
 
 
 def running_norm(actor: nn.Module) -> RunningNorm | None:
