@@ -13,6 +13,8 @@ env:
   max_steps: 1000            # episode limit (truncation)
   num_envs: 8                # copies of the task stepped together (frames_per_batch / num_envs steps each), in all: split over collector.num_workers
   control_penalty: true      # add the control cost to the sparse reward every step
+  contact_forces: true       # SparseAnt: Ant-v5's 78 contact forces in the observation (false: its 27 positions and
+                             # velocities only); what the agent sees, not the task
   checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7; Ant 0.5,1,...,4); else increasing
                              # x positions, e.g. [2,4,6,8] for the paper's A.3 spacing; another count than
                              # four gives a chain machine with that many checkpoints (translated as usual)

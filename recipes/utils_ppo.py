@@ -288,6 +288,8 @@ def env_options(cfg: Config) -> dict[str, Any]:
     options: dict[str, Any] = {"max_steps": cfg.env.max_steps}
     if not cfg.env.control_penalty:  # the default is the env's own (an env without the option takes no False)
         options["control_penalty"] = False
+    if not cfg.env.get("contact_forces", True):  # SparseAnt's option (the configs of other envs have no such key)
+        options["contact_forces"] = False
     options.update(checkpoint_options(cfg))
     if cfg.env.goal is not None:
         options["goal"] = cfg.env.goal

@@ -205,3 +205,31 @@ def test_a_denser_target_machine_pays_every_checkpoint():
     inner = phi[:-1]  # states 0..8 along the chain, then the goal
     assert all(b > a for a, b in zip(inner, inner[1:])), phi  # strictly rising: every checkpoint pays
     assert phi[0] == 0.0 and phi[-1] == pytest.approx(500.0) and max(phi) == pytest.approx(500.0)
+
+
+@pytest.mark.parametrize("num_envs", [1, 3])
+def test_ant_without_contact_forces_observes_the_first_27_entries(num_envs):
+    """The 27 entries are Ant-v5's positions and velocities: the full observation's first 27, step by step."""
+    full = make_env("SparseAnt", num_envs=num_envs, seed=3)
+    short = make_env("SparseAnt", num_envs=num_envs, seed=3, contact_forces=False)
+    try:
+        assert full.observation_spec["observation"].shape[-1] == 105
+        assert short.observation_spec["observation"].shape[-1] == 27
+        torch.manual_seed(0)
+        actions = full.action_spec.rand((5,))
+        a, b = full.reset(), short.reset()
+        torch.testing.assert_close(b["observation"], a["observation"][..., :27])
+        for action in actions:
+            a = full.step(a.set("action", action))["next"]
+            b = short.step(b.set("action", action))["next"]
+            torch.testing.assert_close(b["observation"], a["observation"][..., :27])
+            torch.testing.assert_close(b["x_position"], a["x_position"])
+        check_env_specs(short)
+    finally:
+        full.close()
+        short.close()
+
+
+def test_contact_forces_off_is_refused_where_the_robot_observes_none():
+    with pytest.raises(NRTError, match=r"contact_forces=False applies to SparseAnt \(Ant-v5's contact forces\), 'SparseHopper' observes none"):
+        make_env("SparseHopper", contact_forces=False)

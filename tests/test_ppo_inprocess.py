@@ -418,3 +418,24 @@ def test_evaluation_counts_the_episodes_the_env_ended_without_success(recipes):
         assert scored["eval/termination_rate"] == fell, name
         data = env.rollout(300, full_torque, break_when_any_done=False)  # read directly: every copy ends, or none
         assert bool(data["next", "terminated"].any(-2).all()) == (fell == 1.0), name
+
+
+def test_contact_forces_false_reaches_the_statistics_and_the_networks(recipes):
+    """env.contact_forces=false: the fixed statistics, the env and the first layer have Ant's 27 entries."""
+    from utils_common import load_config
+    from utils_ppo import make_models, make_target_env, observation_stats
+    from variants import PPO_VARIANTS as VARIANTS
+
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.max_steps=50", "env.contact_forces=false"], VARIANTS)
+    loc, scale = observation_stats(cfg, 1, steps=50)
+    assert loc.shape == scale.shape == (27,)
+    env = make_target_env(cfg, None, (loc, scale), 1, num_envs=2)
+    actor, critic = make_models(cfg, env)
+    with torch.no_grad():
+        data = env.rollout(5, actor)
+    assert data["observation"].shape == (2, 5, 27)
+    with torch.no_grad():
+        assert critic(data)["state_value"].shape == (2, 5, 1)
+    env.close()
+    with pytest.raises(SystemExit, match=r"env.contact_forces takes true/false, got a string 'maybe'"):
+        load_config(RECIPES / "config_ppo_ant.yaml", ["env.contact_forces=maybe"], VARIANTS)

@@ -37,7 +37,7 @@ __all__ = ["GymCopies"]
 class GymCopies(EnvBase):
     """``num_envs`` copies of gymnasium env ``env_id`` (a ``Box`` observation and action), batch size ``[num_envs]``.
 
-    Each copy is ``gymnasium.make(env_id, max_episode_steps=...)``; a finished copy is reset only when
+    Each copy is ``gymnasium.make(env_id, max_episode_steps=..., **make_kwargs)``; a finished copy is reset only when
     TorchRL asks (``"_reset"``), as with gymnasium's vector env with auto-reset off. ``set_seed(s)``
     resets copy ``i`` with seed ``s + i``, as ``SyncVectorEnv.reset(seed=s)`` does.
 
@@ -49,6 +49,7 @@ class GymCopies(EnvBase):
         max_episode_steps: the copies' time limit (truncation).
         info_keys: ``info`` entries written each step (and on reset; absent there: 0), name to dtype,
             shape ``[num_envs]``.
+        make_kwargs: further keyword arguments of ``gymnasium.make`` (the env's own options).
         device: the device of the returned tensors.
 
     Raises:
@@ -62,6 +63,7 @@ class GymCopies(EnvBase):
         *,
         max_episode_steps: int | None = None,
         info_keys: Mapping[str, torch.dtype] | None = None,
+        make_kwargs: Mapping[str, Any] | None = None,
         device: Any = None,
     ) -> None:
         import gymnasium
@@ -70,7 +72,8 @@ class GymCopies(EnvBase):
             raise NRTError(f"GymCopies({env_id!r}): num_envs must be positive, got {num_envs!r}")
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.env_id = env_id
-        self.envs = [gymnasium.make(env_id, max_episode_steps=max_episode_steps) for _ in range(num_envs)]
+        kwargs = dict(make_kwargs or {})
+        self.envs = [gymnasium.make(env_id, max_episode_steps=max_episode_steps, **kwargs) for _ in range(num_envs)]
         obs_space, act_space = self.envs[0].observation_space, self.envs[0].action_space
         for name, space in (("observation", obs_space), ("action", act_space)):
             if not isinstance(space, gymnasium.spaces.Box):

@@ -13,7 +13,10 @@ Per-robot defaults (:data:`DEFAULTS`): HalfCheetah keeps the paper's goal (10) w
 5, 7 (the paper's A.3 positions are 2, 4, 6, 8: ``checkpoints=(2, 4, 6, 8)``); Ant has eight, every
 half metre from 0.5 to 4, and the goal at 5 (the A.3 machine: ``checkpoints=(1, 2, 3, 4)``); Hopper
 0.15, 0.5, 1, 1.75 and the goal at 2.5; the DMC cheetah keeps A.3's positions. Every position is an
-option. ``docs/envs.md`` gives the measurements behind these choices.
+option. ``docs/envs.md`` gives the measurements behind these choices. SparseAnt's observation has
+Ant-v5's 105 entries by default; ``contact_forces=False`` leaves out the 78 contact forces (the 27
+positions and velocities; gymnasium's ``include_cfrc_ext_in_observation=False``): what the agent
+sees, not the task.
 
 ``num_envs`` > 1 runs that many copies of the task in the calling process
 (:class:`~torchrl_nrt.envs.gym_copies.GymCopies`: the entries of TorchRL's ``GymWrapper`` around
@@ -147,13 +150,14 @@ def _info_reader() -> default_info_dict_reader:
     return default_info_dict_reader(list(INFO_KEYS), spec=[Unbounded((), dtype=d) for d in INFO_KEYS.values()])
 
 
-def _gym_env(env_id: str, max_steps: int, device: Any, num_envs: int = 1) -> EnvBase:
+def _gym_env(env_id: str, max_steps: int, device: Any, num_envs: int = 1, make_kwargs: dict[str, Any] | None = None) -> EnvBase:
+    kwargs = make_kwargs or {}
     if num_envs == 1:
-        env = GymEnv(env_id, device=device, max_episode_steps=max_steps)
+        env = GymEnv(env_id, device=device, max_episode_steps=max_steps, **kwargs)
         env.set_info_dict_reader(_info_reader())
         return env
     # the copies in this process; TorchRL resets each finished copy on its own
-    return GymCopies(env_id, num_envs, max_episode_steps=max_steps, info_keys=INFO_KEYS, device=device)
+    return GymCopies(env_id, num_envs, max_episode_steps=max_steps, info_keys=INFO_KEYS, make_kwargs=kwargs, device=device)
 
 
 class _CheetahWithPosition(DMControlEnv):
@@ -178,12 +182,13 @@ def _dmc_env(max_steps: int, device: Any) -> EnvBase:
     return TransformedEnv(env, CatTensors(["position", "velocity"], "observation", del_keys=False))
 
 
-def _base(name: str, max_steps: int, device: Any, num_envs: int = 1) -> EnvBase:
+def _base(name: str, max_steps: int, device: Any, num_envs: int = 1, contact_forces: bool = True) -> EnvBase:
     if name == "SparseCheetahDMC":
         if num_envs == 1:
             return _dmc_env(max_steps, device)
         return SerialEnv(num_envs, functools.partial(_dmc_env, max_steps, device))
-    return _gym_env(DEFAULTS[name][0], max_steps, device, num_envs)
+    make_kwargs = {} if contact_forces else {"include_cfrc_ext_in_observation": False}
+    return _gym_env(DEFAULTS[name][0], max_steps, device, num_envs, make_kwargs)
 
 
 def _build(
@@ -193,6 +198,7 @@ def _build(
     goal: float | None = None,
     goal_reward: float = 1000.0,
     control_penalty: bool = True,
+    contact_forces: bool = True,
     max_steps: int = 1000,
     num_envs: int = 1,
     num_workers: int = 1,
@@ -207,7 +213,9 @@ def _build(
         raise NRTError(
             f"max_steps, num_envs and num_workers must be positive, got {max_steps!r}, {num_envs!r} and {num_workers!r}"
         )
-    factory = functools.partial(_base, name, max_steps, device, num_envs)
+    if not contact_forces and name != "SparseAnt":
+        raise NRTError(f"contact_forces=False applies to SparseAnt (Ant-v5's contact forces), {name!r} observes none")
+    factory = functools.partial(_base, name, max_steps, device, num_envs, contact_forces)
     base = factory() if num_workers == 1 else ParallelEnv(num_workers, factory)
     sparse = SparseGoalReward(goal, goal_reward=goal_reward, control_key="reward_ctrl" if control_penalty else None)
     env = base if isinstance(base, TransformedEnv) else TransformedEnv(base)
