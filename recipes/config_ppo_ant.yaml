@@ -54,6 +54,8 @@ optim:
 model:
   hidden: [64, 64]           # MLP sizes of actor and critic (tanh)
   default_scale: 1.0         # the actor's initial scale: a biased softplus with this value at 0 (before the tanh)
+  scale: state               # state: the MLP outputs the scale too | independent: one learned log-scale per action
+                             # entry, whatever the state (SB3's and TorchRL's MuJoCo PPO policies)
   obs_norm: fixed            # fixed: standardised in the env by the statistics of 1,000 random-action steps |
                              # running: by statistics that start there and merge every collected batch (in the networks)
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.nn import AddStateIndependentNormalScale, NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.envs import (
     ClipTransform,
@@ -39,6 +39,7 @@ from torchrl_nrt.translation.artifact import SourceArtifact
 OBS_CLIP = 10.0  # the standardised observation is clipped to +-OBS_CLIP (as SB3's VecNormalize and CleanRL do)
 MIN_STD = 1e-6  # an observation entry whose standard deviation is below this keeps scale 1
 OBS_NORMS = ("fixed", "running")  # model.obs_norm
+SCALES = ("state", "independent")  # model.scale
 
 
 def standard_scale(std: torch.Tensor) -> torch.Tensor:
@@ -374,18 +375,34 @@ def make_models(
 ) -> tuple[ProbabilisticActor, ValueOperator]:
     """Tanh-normal actor and value critic, MLPs with orthogonal init (as TorchRL's MuJoCo PPO recipe).
 
+    The actor's scale before the tanh starts at ``model.default_scale``: with ``model.scale=state``
+    the MLP outputs it (a biased softplus of its second half), with ``model.scale=independent`` it is
+    one learned log-scale per action entry, whatever the state (TorchRL's
+    ``AddStateIndependentNormalScale``, as Stable-Baselines3's and TorchRL's MuJoCo PPO policies).
     With ``norm`` (``model.obs_norm=running``) both networks begin with that one module, so the actor
     and the critic see the same standardised input.
+
+    Raises:
+        SystemExit: ``model.scale`` is neither ``state`` nor ``independent``.
     """
     key = policy_key(cfg)
     n_obs = env.observation_spec[key].shape[-1]
     action_spec = env.full_action_spec_unbatched["action"]  # unbatched: the same bounds for every env copy
     n_act = action_spec.shape[-1]
     hidden = list(cfg.model.hidden)
-    actor_net = nn.Sequential(
-        MLP(in_features=n_obs, out_features=2 * n_act, num_cells=hidden, activation_class=nn.Tanh),
-        NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.model.default_scale}"),
-    )
+    scale = cfg.model.get("scale", "state")
+    if scale not in SCALES:
+        raise SystemExit(f"model.scale must be one of {', '.join(SCALES)}, got {scale!r}")
+    if scale == "state":
+        actor_net = nn.Sequential(
+            MLP(in_features=n_obs, out_features=2 * n_act, num_cells=hidden, activation_class=nn.Tanh),
+            NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.model.default_scale}"),
+        )
+    else:
+        actor_net = nn.Sequential(
+            MLP(in_features=n_obs, out_features=n_act, num_cells=hidden, activation_class=nn.Tanh),
+            AddStateIndependentNormalScale(n_act, scale_mapping="exp", init_value=math.log(cfg.model.default_scale)),
+        )
     critic_net = MLP(in_features=n_obs, out_features=1, num_cells=hidden, activation_class=nn.Tanh)
     for net, gain in ((actor_net, 1.0), (critic_net, 0.01)):
         for layer in net.modules():

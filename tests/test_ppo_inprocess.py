@@ -439,3 +439,32 @@ def test_contact_forces_false_reaches_the_statistics_and_the_networks(recipes):
     env.close()
     with pytest.raises(SystemExit, match=r"env.contact_forces takes true/false, got a string 'maybe'"):
         load_config(RECIPES / "config_ppo_ant.yaml", ["env.contact_forces=maybe"], VARIANTS)
+
+
+def test_state_independent_scale_starts_at_the_default_and_ignores_the_state(recipes):
+    """model.scale=independent: one learned scale per action entry, model.default_scale at start, for every state."""
+    from utils_common import load_config
+    from utils_ppo import make_models, make_ppo_loss, make_target_env
+    from variants import PPO_VARIANTS as VARIANTS
+
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHopper", "env.max_steps=40", "model.scale=independent"], VARIANTS)
+    env = make_target_env(cfg, None, (torch.zeros(11), torch.ones(11)), 0, num_envs=3)
+    torch.manual_seed(0)
+    actor, critic = make_models(cfg, env)
+    with torch.no_grad():
+        data = env.rollout(8, actor, break_when_any_done=False)
+    assert data["scale"].shape == (3, 8, 3)
+    torch.testing.assert_close(data["scale"], torch.full((3, 8, 3), cfg.model.default_scale))
+    assert not torch.allclose(data["loc"][:, :1], data["loc"][:, -1:])  # the mean does depend on the state
+    loss_module, advantage = make_ppo_loss(cfg, actor, critic)
+    data["next", "train_reward"] = data["next", "reward"]
+    with torch.no_grad():
+        advantage(data)
+    losses = loss_module(data.reshape(-1))
+    (losses["loss_objective"] + losses["loss_critic"]).backward()
+    params = dict(actor.named_parameters())
+    (name,) = [k for k in params if k.endswith("state_independent_scale")]
+    assert params[name].shape == (3,) and bool(params[name].grad.abs().gt(0).all())
+    env.close()
+    with pytest.raises(SystemExit, match=r"model.scale must be one of state, independent, got 'global'"):
+        make_models(load_config(RECIPES / "config_ppo_ant.yaml", ["model.scale=global"], VARIANTS), env)
