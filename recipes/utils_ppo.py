@@ -393,16 +393,12 @@ def make_models(
     scale = cfg.model.get("scale", "state")
     if scale not in SCALES:
         raise SystemExit(f"model.scale must be one of {', '.join(SCALES)}, got {scale!r}")
-    if scale == "state":
-        actor_net = nn.Sequential(
-            MLP(in_features=n_obs, out_features=2 * n_act, num_cells=hidden, activation_class=nn.Tanh),
-            NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.model.default_scale}"),
-        )
-    else:
-        actor_net = nn.Sequential(
-            MLP(in_features=n_obs, out_features=n_act, num_cells=hidden, activation_class=nn.Tanh),
-            AddStateIndependentNormalScale(n_act, scale_mapping="exp", init_value=math.log(cfg.model.default_scale)),
-        )
+    if scale == "state":  # the MLP's outputs: the mean, then the scale
+        outputs, head = 2 * n_act, NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.model.default_scale}")
+    else:  # the MLP's outputs: the mean; the scale is the head's parameter
+        outputs = n_act
+        head = AddStateIndependentNormalScale(n_act, scale_mapping="exp", init_value=math.log(cfg.model.default_scale))
+    actor_net = nn.Sequential(MLP(in_features=n_obs, out_features=outputs, num_cells=hidden, activation_class=nn.Tanh), head)
     critic_net = MLP(in_features=n_obs, out_features=1, num_cells=hidden, activation_class=nn.Tanh)
     for net, gain in ((actor_net, 1.0), (critic_net, 0.01)):
         for layer in net.modules():

@@ -151,13 +151,12 @@ def _info_reader() -> default_info_dict_reader:
 
 
 def _gym_env(env_id: str, max_steps: int, device: Any, num_envs: int = 1, make_kwargs: dict[str, Any] | None = None) -> EnvBase:
-    kwargs = make_kwargs or {}
     if num_envs == 1:
-        env = GymEnv(env_id, device=device, max_episode_steps=max_steps, **kwargs)
+        env = GymEnv(env_id, device=device, max_episode_steps=max_steps, **(make_kwargs or {}))
         env.set_info_dict_reader(_info_reader())
         return env
     # the copies in this process; TorchRL resets each finished copy on its own
-    return GymCopies(env_id, num_envs, max_episode_steps=max_steps, info_keys=INFO_KEYS, make_kwargs=kwargs, device=device)
+    return GymCopies(env_id, num_envs, max_episode_steps=max_steps, info_keys=INFO_KEYS, make_kwargs=make_kwargs, device=device)
 
 
 class _CheetahWithPosition(DMControlEnv):
@@ -182,12 +181,11 @@ def _dmc_env(max_steps: int, device: Any) -> EnvBase:
     return TransformedEnv(env, CatTensors(["position", "velocity"], "observation", del_keys=False))
 
 
-def _base(name: str, max_steps: int, device: Any, num_envs: int = 1, contact_forces: bool = True) -> EnvBase:
+def _base(name: str, max_steps: int, device: Any, num_envs: int, make_kwargs: dict[str, Any]) -> EnvBase:
     if name == "SparseCheetahDMC":
         if num_envs == 1:
             return _dmc_env(max_steps, device)
         return SerialEnv(num_envs, functools.partial(_dmc_env, max_steps, device))
-    make_kwargs = {} if contact_forces else {"include_cfrc_ext_in_observation": False}
     return _gym_env(DEFAULTS[name][0], max_steps, device, num_envs, make_kwargs)
 
 
@@ -215,7 +213,8 @@ def _build(
         )
     if not contact_forces and name != "SparseAnt":
         raise NRTError(f"contact_forces=False applies to SparseAnt (Ant-v5's contact forces), {name!r} observes none")
-    factory = functools.partial(_base, name, max_steps, device, num_envs, contact_forces)
+    make_kwargs = {} if contact_forces else {"include_cfrc_ext_in_observation": False}  # gymnasium's Ant-v5 option
+    factory = functools.partial(_base, name, max_steps, device, num_envs, make_kwargs)
     base = factory() if num_workers == 1 else ParallelEnv(num_workers, factory)
     sparse = SparseGoalReward(goal, goal_reward=goal_reward, control_key="reward_ctrl" if control_penalty else None)
     env = base if isinstance(base, TransformedEnv) else TransformedEnv(base)
