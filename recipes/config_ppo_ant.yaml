@@ -14,7 +14,7 @@ env:
   num_envs: 8                # copies of the task stepped together (frames_per_batch / num_envs steps each), in all: split over collector.num_workers
   control_penalty: true      # add the control cost to the sparse reward every step
   contact_forces: true       # SparseAnt: Ant-v5's 78 contact forces in the observation (false: its 27 positions and
-                             # velocities only); what the agent sees, not the task
+                             # velocities only); what the agent sees, not the task; tasks.SparseAnt below sets false
   checkpoints: null          # null: the env's defaults (torchrl_nrt/envs/mujoco.py; HalfCheetah 1,3,5,7; Ant 0.5,1,...,4); else increasing
                              # x positions, e.g. [2,4,6,8] for the paper's A.3 spacing; another count than
                              # four gives a chain machine with that many checkpoints (translated as usual)
@@ -73,5 +73,9 @@ checkpoint:
 
 tasks:                       # per-task settings over the ones above, for that env.name (the command line still wins);
   SparseAnt:                 # why these values: docs/results/README.md (sparse Ant, one factor at a time)
+    env:
+      contact_forces: false  # the 27 positions and velocities only
+    loss:
+      clip_epsilon: 0.1
     model:
       default_scale: 0.5

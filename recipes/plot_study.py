@@ -48,6 +48,12 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("SparseAnt", "ppo-nrt-reward/4-checkpoints", "4 checkpoints: 1, 2, 3, 4 (the A.3 machine)"),
         ("SparseAnt", "ppo-nrt-reward/8-checkpoints", "8 checkpoints: 0.5, 1, ..., 4 (default from 24d2de5)"),
     ]),
+    "ant_observation_clip": ("Sparse Ant: contact forces, clip range", [
+        ("SparseAnt", "ppo-nrt-reward/contact-forces", "contact forces, clip 0.2 (default before)"),
+        ("SparseAnt", "ppo-nrt-reward/clip-0.1", "contact forces, clip 0.1"),
+        ("SparseAnt", "ppo-nrt-reward/no-contact-forces", "no contact forces, clip 0.2"),
+        ("SparseAnt", "ppo-nrt-reward", "no contact forces, clip 0.1 (default)"),
+    ]),
     "rm_observation": ("RM state in the observation", [
         ("SparseHalfCheetah", "ppo-nrt-reward/shorter-run", "without (default)"),
         ("SparseHalfCheetah", "ppo-nrt-rm-reward/500k-run", "with"),
