@@ -42,10 +42,10 @@ def test_observation_normalisation_keeps_unseen_entries_unscaled_and_clips(recip
     from utils_ppo import OBS_CLIP, make_target_env, observation_stats
     from variants import PPO_VARIANTS as VARIANTS
 
-    cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.max_steps=100"], VARIANTS)
+    cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.max_steps=100", "env.contact_forces=true"], VARIANTS)
     torch.manual_seed(1)
     loc, scale = observation_stats(cfg, 1, steps=100)
-    # Ant's 78 contact-force entries: some bodies never touch the ground in 100 random steps
+    # Ant's 78 contact-force entries (observed on request): some bodies never touch the ground in 100 random steps
     constant = scale == 1.0
     assert 0 < int(constant.sum()) < loc.numel() and bool((scale > 0).all())
     sample = make_target_env(cfg, None, (loc, scale), 1).rollout(100, break_when_any_done=False)
@@ -164,7 +164,7 @@ def test_ppo_ant_main_with_running_obs_norm_counts_every_frame_and_checkpoints_i
     counts = {k: float(v) for k, v in checkpoint["loss"].items() if k.endswith(".count")}
     assert counts and set(counts.values()) == {1000 + 1024}, counts  # 1,000 random-action steps, then 2 batches of 512
     means = [v for k, v in checkpoint["loss"].items() if k.endswith(".mean")]
-    assert all(m.shape == (105,) for m in means)  # Ant's 105 observation entries, not the RM one-hot
+    assert all(m.shape == (27,) for m in means)  # SparseAnt's 27 observed entries (no contact forces), not the RM one-hot
 
 
 def test_return_norm_divides_by_the_std_of_every_return_so_far_carried_across_batches(recipes):
