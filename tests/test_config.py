@@ -81,10 +81,12 @@ def test_a_tasks_block_sets_its_env_s_values_and_the_command_line_still_wins(loa
     assert load("ppo_ant", "model.default_scale=0.7", "env.name=SparseAnt").model.default_scale == 0.7
     assert load("ppo_ant", "env.name=SparseHopper", "env.name=SparseAnt").model.default_scale == task
     block = own["tasks"]["SparseAnt"]
+    task_values = (block["env"]["contact_forces"], block["loss"]["clip_epsilon"])
+    file_values = (own["env"]["contact_forces"], own["loss"]["clip_epsilon"])
+    assert task_values != file_values  # the block changes these too
     ant, cheetah = load("ppo_ant"), load("ppo_ant", "env.name=SparseHalfCheetah")
-    assert (ant.env.contact_forces, ant.loss.clip_epsilon) == (block["env"]["contact_forces"], block["loss"]["clip_epsilon"])
-    assert (cheetah.env.contact_forces, cheetah.loss.clip_epsilon) == (own["env"]["contact_forces"], own["loss"]["clip_epsilon"])
-    assert (ant.env.contact_forces, ant.loss.clip_epsilon) != (cheetah.env.contact_forces, cheetah.loss.clip_epsilon)
+    assert (ant.env.contact_forces, ant.loss.clip_epsilon) == task_values
+    assert (cheetah.env.contact_forces, cheetah.loss.clip_epsilon) == file_values
     assert load("ppo_ant", "loss.clip_epsilon=0.2").loss.clip_epsilon == 0.2
 
 

@@ -164,7 +164,7 @@ def test_ppo_ant_main_with_running_obs_norm_counts_every_frame_and_checkpoints_i
     counts = {k: float(v) for k, v in checkpoint["loss"].items() if k.endswith(".count")}
     assert counts and set(counts.values()) == {1000 + 1024}, counts  # 1,000 random-action steps, then 2 batches of 512
     means = [v for k, v in checkpoint["loss"].items() if k.endswith(".mean")]
-    assert all(m.shape == (27,) for m in means)  # SparseAnt's 27 observed entries (no contact forces), not the RM one-hot
+    assert all(m.shape == (27,) for m in means)  # the 27 entries SparseAnt observes, not the RM one-hot
 
 
 def test_return_norm_divides_by_the_std_of_every_return_so_far_carried_across_batches(recipes):
