@@ -48,7 +48,9 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     overrides = [f"env.name={args.task}", f"env.num_envs={args.num_envs}", "collector.num_workers=1"]
     cfg = load_config(ROOT / "recipes" / "config_ppo_ant.yaml", overrides, PPO_VARIANTS)
-    env = make_target_env(cfg, maybe_translate(cfg, True), observation_stats(cfg, cfg.seed), cfg.seed, num_envs=args.num_envs)
+    env = make_target_env(
+        cfg, maybe_translate(cfg, True), observation_stats(cfg, cfg.seed), cfg.seed, num_envs=args.num_envs
+    )
     assert env.batch_size == (args.num_envs,) or args.num_envs == 1, env.batch_size
     actor, _ = make_models(cfg, env)
     print(f"{args.task}, {args.num_envs} copies, batches of {args.frames_per_batch} frames, one thread")

@@ -1,4 +1,5 @@
-"""Cost of counterfactual replay: sampling from ``CounterfactualReplayBuffer`` against a plain ``TensorDictReplayBuffer``.
+"""Cost of counterfactual replay: sampling from ``CounterfactualReplayBuffer`` against a plain
+``TensorDictReplayBuffer``.
 
 Both buffers hold the same stored steps of the sparse HalfCheetah task (the A.3 machine: 6 states,
 5 non-terminal), collected once with a random policy through ``make_stacked_env`` with the labels
@@ -61,12 +62,16 @@ def main() -> None:
     torch.manual_seed(0)
     rm = load_rm("SparseHalfCheetah")
     table = RewardTable.from_machine(rm)
-    env = make_stacked_env("SparseHalfCheetah", table, one_hot=True, write_labels=True, write_env_terminated=True, num_envs=4, seed=0)
+    env = make_stacked_env(
+        "SparseHalfCheetah", table, one_hot=True, write_labels=True, write_env_terminated=True, num_envs=4, seed=0
+    )
     data = env.rollout(args.stored // 4, break_when_any_done=False).reshape(-1)
     env.close()
     plain = TensorDictReplayBuffer(storage=LazyTensorStorage(len(data)), batch_size=args.batch)
     crm = CounterfactualReplayBuffer(rm, table, storage=LazyTensorStorage(len(data)), batch_size=args.batch)
-    crm_small = CounterfactualReplayBuffer(rm, table, storage=LazyTensorStorage(len(data)), batch_size=args.batch // crm.num_counterfactuals)
+    crm_small = CounterfactualReplayBuffer(
+        rm, table, storage=LazyTensorStorage(len(data)), batch_size=args.batch // crm.num_counterfactuals
+    )
     for rb in (plain, crm, crm_small):
         rb.extend(data)
     k = crm.num_counterfactuals
@@ -74,14 +79,19 @@ def main() -> None:
     t_crm = best_us(crm.sample, args.samples, args.repeats)
     t_small = best_us(crm_small.sample, args.samples, args.repeats)
     row_bytes = data[0].bytes()
-    print(f"machine: A.3 ({len(rm.states)} states, K = {k} counterfactual states); {len(data)} stored steps; torch threads {torch.get_num_threads()}")
+    print(
+        f"machine: A.3 ({len(rm.states)} states, K = {k} counterfactual states); {len(data)} stored steps; "
+        f"torch threads {torch.get_num_threads()}"
+    )
     print("| draw | rows out | µs per sample() | / plain |")
     print("|---|---:|---:|---:|")
     print(f"| plain, {args.batch} rows | {args.batch} | {t_plain:.0f} | 1.00 |")
     print(f"| CRM, {args.batch} stored rows | {args.batch * k} | {t_crm:.0f} | {t_crm / t_plain:.2f} |")
     print(f"| CRM, {args.batch // k} stored rows | {args.batch // k * k} | {t_small:.0f} | {t_small / t_plain:.2f} |")
     print(f"bytes per stored step: {row_bytes} (with or without CRM: the storage holds the real steps only);")
-    print(f"a sampled batch: plain {plain.sample().bytes()} B, CRM of {args.batch} stored rows {crm.sample().bytes()} B")
+    print(
+        f"a sampled batch: plain {plain.sample().bytes()} B, CRM of {args.batch} stored rows {crm.sample().bytes()} B"
+    )
 
 
 if __name__ == "__main__":

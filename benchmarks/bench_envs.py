@@ -3,9 +3,10 @@
 For the tensor envs (NChain-5, NChain-F, TextSign, SignWithTrap) at batch sizes 1, 256 and 4096,
 and for the gymnasium/dm-control envs at batch 1: ``--steps`` calls of ``step_and_maybe_reset``
 (what TorchRL's collectors call, partial resets included) with uniformly random actions, the data
-not stored, best of ``--repeats`` after a warm-up. "bare" is ``make_env(name, rm_transforms=False)``; "RM" adds the labeler and RM state
-transform (``make_env(name)``); the ratio is bare/RM time per step. The project target for the
-tensor envs: >= 1M env-steps/s at batch 4096 on 2 cores. No assertion is made on timings.
+not stored, best of ``--repeats`` after a warm-up. "bare" is ``make_env(name, rm_transforms=False)``;
+"RM" adds the labeler and RM state transform (``make_env(name)``); the ratio is bare/RM time per
+step. The project target for the tensor envs: >= 1M env-steps/s at batch 4096 on 2 cores. No
+assertion is made on timings.
 
 Run (from the repository root)::
 
@@ -109,7 +110,9 @@ def main(argv: list[str] | None = None) -> None:
     print()
     print(markdown_table(rows))
     if args.json is not None:
-        args.json.write_text(json.dumps({"config": vars(args) | {"json": str(args.json)}, "results": rows}, indent=2) + "\n")
+        args.json.write_text(
+            json.dumps({"config": vars(args) | {"json": str(args.json)}, "results": rows}, indent=2) + "\n"
+        )
         print(f"\nwrote {args.json}")
 
 

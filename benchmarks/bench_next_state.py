@@ -130,13 +130,15 @@ def run_reference(stepper: ReferenceStepper, u0: list[int], props: list[list[fro
     return u
 
 
-def run_reference_from_tensor(stepper: ReferenceStepper, u0: list[int], labels: torch.Tensor, names: tuple[str, ...]) -> list[int]:
+def run_reference_from_tensor(
+    stepper: ReferenceStepper, u0: list[int], labels: torch.Tensor, names: tuple[str, ...]
+) -> list[int]:
     """Steps each environment from the label tensor, converting each row to a set of true propositions."""
     u = list(u0)
     step = stepper.step
     for t in range(labels.shape[0]):
         for i, row in enumerate(labels[t].tolist()):
-            u[i] = step(u[i], frozenset(p for p, on in zip(names, row) if on))[0]
+            u[i] = step(u[i], frozenset(p for p, on in zip(names, row, strict=True) if on))[0]
     return u
 
 
@@ -178,8 +180,14 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
     with torch.inference_mode():
         t_compiled = best_seconds(lambda: run_compiled(compiled, u0, labels), args.repeats)
         gather = GatherStep(compiled)
-        t_gather = best_seconds(lambda: run_compiled(gather, u0, labels), args.repeats) if compiled.mode == "table" else float("nan")
-        same = compiled.mode != "table" or bool((run_compiled(gather, u0, labels) == run_compiled(compiled, u0, labels)).all())
+        t_gather = (
+            best_seconds(lambda: run_compiled(gather, u0, labels), args.repeats)
+            if compiled.mode == "table"
+            else float("nan")
+        )
+        same = compiled.mode != "table" or bool(
+            (run_compiled(gather, u0, labels) == run_compiled(compiled, u0, labels)).all()
+        )
         nxt = NextStateStep(compiled)
         t_next = best_seconds(lambda: run_compiled(nxt, u0, labels), args.repeats)
         same = same and bool((run_compiled(nxt, u0, labels) == run_compiled(compiled, u0, labels)).all())
@@ -212,7 +220,9 @@ def measure(name: str, rm: RewardMachine, batch: int, args: argparse.Namespace) 
 def markdown_table(rows: list[dict[str, object]]) -> str:
     """The results as a markdown table."""
     lines = [
-        "| machine | batch | compiled (transitions/s) | previous gather step | compiled / previous | next_state | next_state / previous | + torch.compile | reference, pre-built sets | ratio (compiled / + torch.compile) | reference, tensor stream | ratio (compiled / + torch.compile) |",
+        "| machine | batch | compiled (transitions/s) | previous gather step | compiled / previous | next_state "
+        "| next_state / previous | + torch.compile | reference, pre-built sets | ratio (compiled / + torch.compile) "
+        "| reference, tensor stream | ratio (compiled / + torch.compile) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:

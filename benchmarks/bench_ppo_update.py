@@ -63,7 +63,8 @@ ARMS = ("functional", "td-output", "recipe")
 def td_output_update(
     loss_module: ClipPPOLoss, optim: torch.optim.Optimizer, max_grad_norm: float
 ) -> Callable[[TensorDictBase], TensorDictBase]:
-    """The recipe's update before its compiled region returned a ``dict``: the loss module compiled, its output detached."""
+    """The recipe's update before its compiled region returned a ``dict``: the loss module compiled, its
+    output detached."""
     params = list(loss_module.parameters())
     loss = torch.compile(loss_module)
     terms: list[str] = []
@@ -131,7 +132,9 @@ def main(argv: list[str] | None = None) -> None:
     base = statistics.median(times["functional"])
     for arm in ARMS:
         med = statistics.median(times[arm])
-        row = f"| {arm} | {med * 1e3:,.0f} / {min(times[arm]) * 1e3:,.0f} | {med / steps * 1e3:.2f} | {base / med:.2f}x |"
+        row = (
+            f"| {arm} | {med * 1e3:,.0f} / {min(times[arm]) * 1e3:,.0f} | {med / steps * 1e3:.2f} | {base / med:.2f}x |"
+        )
         print(row, flush=True)
 
 

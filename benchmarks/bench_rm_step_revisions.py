@@ -34,12 +34,17 @@ from pathlib import Path
 import torch
 
 ROOT = Path(__file__).resolve().parent.parent
-MACHINES = {"A.2.2 NChain": ROOT / "tests" / "data" / "nchain_a22.rm", "A.3 HalfCheetah": ROOT / "tests" / "data" / "halfcheetah_a3.rm"}
+MACHINES = {
+    "A.2.2 NChain": ROOT / "tests" / "data" / "nchain_a22.rm",
+    "A.3 HalfCheetah": ROOT / "tests" / "data" / "halfcheetah_a3.rm",
+}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--against", default=None, help="git revision whose torchrl_nrt is timed beside the working tree's")
+    parser.add_argument(
+        "--against", default=None, help="git revision whose torchrl_nrt is timed beside the working tree's"
+    )
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[4096])
     parser.add_argument("--steps", type=int, default=300, help="time steps per timed pass")
     parser.add_argument("--repeats", type=int, default=5, help="timed passes per process (best is kept)")
@@ -68,7 +73,9 @@ def time_public_step(args: argparse.Namespace) -> dict[str, object]:
             labels = torch.rand(args.steps, batch, len(rm.propositions), generator=gen) < args.p_true
             u0 = torch.zeros(batch, dtype=torch.int64)
 
-            def run(keep: bool = False) -> list[torch.Tensor]:
+            def run(
+                keep: bool = False, rm: RewardMachine = rm, labels: torch.Tensor = labels, u0: torch.Tensor = u0
+            ) -> list[torch.Tensor]:
                 u, trace = u0, []
                 for t in range(args.steps):
                     u = rm.next_state(u, labels[t])
@@ -99,7 +106,9 @@ def extract(revision: str, dest: Path) -> None:
 def timed_process(tree: Path, argv: list[str]) -> dict[str, object]:
     """Runs this script's worker with ``tree`` first on ``PYTHONPATH``; returns its JSON result."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]))
-    result = subprocess.run([sys.executable, __file__, "--worker", *argv], env=env, capture_output=True, text=True, check=False)
+    result = subprocess.run(
+        [sys.executable, __file__, "--worker", *argv], env=env, capture_output=True, text=True, check=False
+    )
     if result.returncode != 0:
         raise SystemExit(f"worker on {tree} failed:\n{result.stderr[-3000:]}")
     out = json.loads(result.stdout.strip().splitlines()[-1])
@@ -115,7 +124,9 @@ def main(argv: list[str] | None = None) -> None:
         return
     if args.against is None:
         raise SystemExit("--against REVISION is required (e.g. --against a461d02~1)")
-    worker_argv = ["--batch-sizes", *map(str, args.batch_sizes), "--steps", str(args.steps), "--repeats", str(args.repeats)]
+    worker_argv = [
+        "--batch-sizes", *map(str, args.batch_sizes), "--steps", str(args.steps), "--repeats", str(args.repeats)
+    ]
     worker_argv += ["--p-true", str(args.p_true), "--threads", str(args.threads), "--seed", str(args.seed)]
     samples: dict[tuple[str, str, int], list[float]] = {}
     digests: dict[tuple[str, str, int], set[str]] = {}
@@ -129,7 +140,10 @@ def main(argv: list[str] | None = None) -> None:
                     samples.setdefault(key, []).append(row["us_per_step"])
                     digests.setdefault((row["machine"], row["batch"], label), set()).add(row["digest"])
     short = subprocess.run(["git", "rev-parse", "--short", args.against], cwd=ROOT, capture_output=True, text=True)
-    print(f"torch {torch.__version__}, threads {args.threads}, steps {args.steps}, repeats {args.repeats}, rounds {args.rounds}")
+    print(
+        f"torch {torch.__version__}, threads {args.threads}, steps {args.steps}, repeats {args.repeats}, "
+        f"rounds {args.rounds}"
+    )
     print(f"before: {args.against} ({short.stdout.strip()})\n")
     print("| machine | batch | before (µs per step) | now (µs per step) | before / now | same trace |")
     print("|---|---:|---:|---:|---:|---|")
@@ -137,8 +151,20 @@ def main(argv: list[str] | None = None) -> None:
     for name in MACHINES:
         for batch in args.batch_sizes:
             old, new = min(samples[("before", name, batch)]), min(samples[("now", name, batch)])
-            same = digests[(name, batch, "before")] == digests[(name, batch, "now")] and len(digests[(name, batch, "now")]) == 1
-            rows.append({"machine": name, "batch": batch, "before_us": old, "now_us": new, "speedup": old / new, "same_trace": same})
+            same = (
+                digests[(name, batch, "before")] == digests[(name, batch, "now")]
+                and len(digests[(name, batch, "now")]) == 1
+            )
+            rows.append(
+                {
+                    "machine": name,
+                    "batch": batch,
+                    "before_us": old,
+                    "now_us": new,
+                    "speedup": old / new,
+                    "same_trace": same,
+                }
+            )
             print(f"| {name} | {batch} | {old:.1f} | {new:.1f} | {old / new:.2f}x | {same} |")
     if args.json is not None:
         args.json.write_text(json.dumps({"against": args.against, "rows": rows}, indent=2) + "\n", encoding="utf-8")

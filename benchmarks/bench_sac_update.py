@@ -1,4 +1,5 @@
-"""One SAC gradient step of ``recipes/sac_ant.py``'s shape: TorchRL's ``SACLoss`` several ways, the recipe's loss, plain torch.
+"""One SAC gradient step of ``recipes/sac_ant.py``'s shape: TorchRL's ``SACLoss`` several ways, the recipe's loss,
+plain torch.
 
 The step: ``SACLoss`` (two Q nets, delayed Q targets, batch 256, 256-256 networks as the recipe
 builds them) on a batch of sparse-Ant data, the three loss terms summed, backward, ``optim.step()``
@@ -88,7 +89,9 @@ def make_step(
     return step
 
 
-def make_recipe_step(actor_net: torch.nn.Module, q_nets: torch.nn.ModuleList, env: Any, batch: Any) -> Callable[[], None]:
+def make_recipe_step(
+    actor_net: torch.nn.Module, q_nets: torch.nn.ModuleList, env: Any, batch: Any
+) -> Callable[[], None]:
     """The recipe's step: :class:`utils_sac.TanhNormalSACLoss` (SACLoss's mathematics on the tensors), fused Adam."""
     space = env.full_action_spec_unbatched["action"].space
     loss = TanhNormalSACLoss(actor_net, q_nets, obs_key="observation", low=space.low, high=space.high, gamma=0.99)

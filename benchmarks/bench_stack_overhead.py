@@ -151,8 +151,12 @@ class NoOpEntries(Transform):
         return self._write(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        observation_spec["rm_state"] = Unbounded(observation_spec.shape, dtype=torch.int64, device=observation_spec.device)
-        observation_spec["rm_state_onehot"] = Unbounded((*observation_spec.shape, self.onehot.numel()), device=observation_spec.device)
+        observation_spec["rm_state"] = Unbounded(
+            observation_spec.shape, dtype=torch.int64, device=observation_spec.device
+        )
+        observation_spec["rm_state_onehot"] = Unbounded(
+            (*observation_spec.shape, self.onehot.numel()), device=observation_spec.device
+        )
         return observation_spec
 
     def transform_reward_spec(self, reward_spec: Composite) -> Composite:
@@ -222,7 +226,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
 def summarize(per_step: dict[str, list[float]], same_trajectory: bool) -> dict[str, object]:
     """Medians per arm and of the per-round paired overheads, and the ratios to StepCounter's."""
     bare = per_step["bare"]
-    overhead = {arm: statistics.median(x - a for a, x in zip(bare, per_step[arm])) for arm in ARMS[1:]}
+    overhead = {arm: statistics.median(x - a for a, x in zip(bare, per_step[arm], strict=True)) for arm in ARMS[1:]}
     counter = overhead["StepCounter"]
     return {
         "us_per_step": {arm: statistics.median(v) for arm, v in per_step.items()},

@@ -44,12 +44,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--sac-tasks", nargs="+", default=["SparseAnt"])
     parser.add_argument("--num-envs", type=int, nargs="+", default=[8, 1], help="PPO env copies (one row each)")
     parser.add_argument(
-        "--workers", type=int, nargs="+", default=[2, 1], help="PPO recipe collector processes, the env copies split over them (a row each; the recipe's default is 2)"
+        "--workers",
+        type=int,
+        nargs="+",
+        default=[2, 1],
+        help="PPO recipe collector processes, the env copies split over them (a row each; the recipe's default is 2)",
     )
     parser.add_argument("--ppo-frames", type=int, default=40960, help="PPO frames per arm (2,048 per update)")
     parser.add_argument("--sac-frames", type=int, default=4000, help="SAC frames per arm, after 1,000 random ones")
     parser.add_argument("--skip", type=int, default=2, help="PPO updates left out at the start")
-    parser.add_argument("--sac-skip", type=int, default=1, help="SAC thousands of frames left out after the random ones")
+    parser.add_argument(
+        "--sac-skip", type=int, default=1, help="SAC thousands of frames left out after the random ones"
+    )
     parser.add_argument("--no-compile", action="store_true", help="the recipe without torch.compile")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows to this file")
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)  # one SB3 arm, run by this script
@@ -84,9 +90,11 @@ def run(command: list[str]) -> str:
 def recipe_ppo(task: str, num_envs: int, frames: int, skip: int, compile: bool, workers: int = 1) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         run([
-            sys.executable, "recipes/ppo_ant.py", f"env.name={task}", f"env.num_envs={num_envs}", f"collector.num_workers={workers}",
+            sys.executable, "recipes/ppo_ant.py",
+            f"env.name={task}", f"env.num_envs={num_envs}", f"collector.num_workers={workers}",
             f"collector.total_frames={frames}", f"eval.first={10 * frames}", f"eval.interval={10 * frames}",
-            "eval.episodes=1", "checkpoint.every=0", "logger.backend=csv", f"logger.dir={tmp}", f"compile={str(compile).lower()}",
+            "eval.episodes=1", "checkpoint.every=0", "logger.backend=csv", f"logger.dir={tmp}",
+            f"compile={str(compile).lower()}",
         ])  # fmt: skip
         return steady_fps(read_elapsed(Path(tmp)), skip)
 
@@ -96,7 +104,8 @@ def recipe_sac(task: str, frames: int, skip: int) -> float:
         run([
             sys.executable, "recipes/sac_ant.py", f"env.name={task}", f"collector.total_frames={frames + 1000}",
             "collector.init_random_frames=1000",
-            f"eval.interval={10 * frames}", "eval.episodes=1", "checkpoint.every=0", "logger.backend=csv", f"logger.dir={tmp}",
+            f"eval.interval={10 * frames}", "eval.episodes=1", "checkpoint.every=0", "logger.backend=csv",
+            f"logger.dir={tmp}",
         ])  # fmt: skip
         points = [p for p in read_elapsed(Path(tmp)) if p[0] > 1000]
         return steady_fps(points, skip)
@@ -155,18 +164,30 @@ def main(argv: list[str] | None = None) -> None:
                 theirs = steady_fps(sb3("ppo", env=GYM_IDS[task], num_envs=n, frames=args.ppo_frames), args.skip)
                 for w in (w for w in args.workers if n % w == 0):
                     ours = recipe_ppo(task, n, args.ppo_frames, args.skip, not args.no_compile, w)
-                    rows.append({"algo": "PPO", "task": task, "num_envs": n, "workers": w, "recipe": ours, "sb3": theirs})
-                    print(f"PPO {task} x{n} in {w} process(es): recipe {ours:.0f} frames/s, SB3 {theirs:.0f} frames/s, ratio {ours / theirs:.2f}", flush=True)
+                    rows.append(
+                        {"algo": "PPO", "task": task, "num_envs": n, "workers": w, "recipe": ours, "sb3": theirs}
+                    )
+                    print(
+                        f"PPO {task} x{n} in {w} process(es): recipe {ours:.0f} frames/s, SB3 {theirs:.0f} frames/s, "
+                        f"ratio {ours / theirs:.2f}",
+                        flush=True,
+                    )
     if "sac" in args.arms:
         for task in args.sac_tasks:
             ours = recipe_sac(task, args.sac_frames, args.sac_skip)
             theirs = steady_fps(sb3("sac", env=GYM_IDS[task], frames=args.sac_frames + 1000), args.sac_skip)
             rows.append({"algo": "SAC", "task": task, "num_envs": 1, "workers": 1, "recipe": ours, "sb3": theirs})
-            print(f"SAC {task} x1: recipe {ours:.0f} frames/s, SB3 {theirs:.0f} frames/s, ratio {ours / theirs:.2f}", flush=True)
+            print(
+                f"SAC {task} x1: recipe {ours:.0f} frames/s, SB3 {theirs:.0f} frames/s, ratio {ours / theirs:.2f}",
+                flush=True,
+            )
     print("\n| algo | task | env copies | recipe processes | recipe (frames/s) | SB3 (frames/s) | recipe / SB3 |")
     print("|---|---|---:|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['algo']} | {r['task']} | {r['num_envs']} | {r['workers']} | {r['recipe']:.0f} | {r['sb3']:.0f} | {r['recipe'] / r['sb3']:.2f} |")
+        print(
+            f"| {r['algo']} | {r['task']} | {r['num_envs']} | {r['workers']} | {r['recipe']:.0f} | {r['sb3']:.0f} "
+            f"| {r['recipe'] / r['sb3']:.2f} |"
+        )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
 

@@ -94,7 +94,7 @@ def main() -> None:
     r_paper = [e.reward.value for e in paper.edges]
     r_fit = shaping(paper, phi_paper, gamma)
     r_ours = shaping(paper, ours, gamma)
-    agree = sum(np.sign(a) == np.sign(b) for a, b in zip(r_paper, r_ours))
+    agree = sum(np.sign(a) == np.sign(b) for a, b in zip(r_paper, r_ours, strict=True))
     lines = [
         "# The paper's A.2.2 machine against this pipeline",
         "",
@@ -112,18 +112,23 @@ def main() -> None:
         lines.append(f"| {s} | {phi_paper[i]:.3f} | {ours[i]:.3f} | {ours_raw[i]:.4f} |")
     lines += [
         "",
-        f"Ordering of φ over the non-terminal states — A.2.2 fit: {order(paper, phi_paper)}; ours: {order(paper, ours_raw)}.",
+        f"Ordering of φ over the non-terminal states — A.2.2 fit: {order(paper, phi_paper)}; "
+        f"ours: {order(paper, ours_raw)}.",
         "",
         "| edge | formula | A.2.2 reward | fit γφ(v) − φ(u) | ours γφ(v) − φ(u) | same sign |",
         "|---|---|---:|---:|---:|:---:|",
     ]
-    for e, a, b, c in zip(paper.edges, r_paper, r_fit, r_ours):
+    for e, a, b, c in zip(paper.edges, r_paper, r_fit, r_ours, strict=True):
         lines.append(
             f"| {e.source} → {e.target} | `{e.formula.to_text()}` | {a:.2f} | {b:.2f} | {c:.2f} | "
             f"{'yes' if np.sign(a) == np.sign(c) else 'no'} |"
         )
     lines += ["", f"Sign agreement: {agree} of {len(r_paper)} edges."]
-    off = [f"{e.source} → {e.target} ({a:+.2f})" for e, a, c in zip(paper.edges, r_paper, r_ours) if np.sign(a) != np.sign(c)]
+    off = [
+        f"{e.source} → {e.target} ({a:+.2f})"
+        for e, a, c in zip(paper.edges, r_paper, r_ours, strict=True)
+        if np.sign(a) != np.sign(c)
+    ]
     lines += [
         "",
         "Reading: the A.2.2 rewards are potential-based shaping almost exactly (the fit's residual is",

@@ -1,8 +1,9 @@
 """Demo: the reward-machine transforms composed on a real MuJoCo env, printing RM states and rewards.
 
 Sparse HalfCheetah-v5 with the paper's appendix A.3 machine (the env's default checkpoints at x = 1,
-3, 5, 7, goal at x = 10; the paper's are 2, 4, 6, 8). The policy is an open-loop gait (a sine per joint, alternating phases), not a learner: it
-runs forward, so the machine walks through its states. Each step the stack
+3, 5, 7, goal at x = 10; the paper's are 2, 4, 6, 8). The policy is an open-loop gait (a sine per
+joint, alternating phases), not a learner: it runs forward, so the machine walks through its states.
+Each step the stack
 
 1. labels s' from ``x_position`` (read from the env's info dict),
 2. steps the RM state, ending the episode on the terminal state,
@@ -90,7 +91,9 @@ def main() -> None:
     for t in range(len(data)):
         u = states[t].item()
         if u != previous or t == 0 or t == len(data) - 1:
-            labels = "".join(p for p, on in zip(rm.propositions, nxt["rm_labels"][t].tolist()) if on) or "-"
+            labels = (
+                "".join(p for p, on in zip(rm.propositions, nxt["rm_labels"][t].tolist(), strict=True) if on) or "-"
+            )
             print(f"{t + 1:5d} {x[t].item():7.2f} {rm.states[u]:8d} {labels:>12} {reward[t].item():10.3f}")
         previous = u
     ended = bool(nxt["terminated"][-1])

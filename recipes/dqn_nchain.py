@@ -53,7 +53,8 @@ def main(argv: list[str]) -> dict[str, float]:
     accepting = accepting_indices(cfg)
     num_states = len(target_machine(cfg)[0].states)
 
-    # ---------------------------------------------------------------- envs: a batch of chains to train, one per evaluation episode
+    # ---------------------------------------------------------------- envs:
+    # a batch of chains to train, one per evaluation episode
     make_train_env = functools.partial(make_nchain_env, cfg, table, cfg.env.num_envs)
     train_env = make_train_env()
     eval_env = make_nchain_env(cfg, table, cfg.eval.episodes)
@@ -90,7 +91,8 @@ def main(argv: list[str]) -> dict[str, float]:
     collector = make_collector(
         cfg, make_train_env, train_env, explore,
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
-        init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,  # a resume refills with its policy
+        # a resume refills with its policy
+        init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,
     )  # fmt: skip
     run = RunRecord(cfg, run_dir, exp_name, frames, state, saved_buffer)  # logger, results file, checkpoints, curve
     warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
@@ -118,7 +120,9 @@ def main(argv: list[str]) -> dict[str, float]:
             metrics["train/loss"] = float(out["loss"].detach())
         collector.update_policy_weights_()
 
-        metrics.update({"train/updates": updates, "train/epsilon": float(greedy.eps), "rm/coverage": float(visited.float().mean())})
+        metrics.update(
+            {"train/updates": updates, "train/epsilon": float(greedy.eps), "rm/coverage": float(visited.float().mean())}
+        )
         metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluate())

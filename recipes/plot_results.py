@@ -77,7 +77,7 @@ def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> 
     rows = read_rows(paths)
     tasks = sorted({r["task"] for r in rows})
     fig, axes = plt.subplots(max(len(tasks), 1), 2, figsize=(15, 3.6 * max(len(tasks), 1)), squeeze=False)
-    for (ax_s, ax_r), task in zip(axes, tasks):
+    for (ax_s, ax_r), task in zip(axes, tasks, strict=False):
         by_variant: dict[str, dict[int, dict[int, dict]]] = defaultdict(lambda: defaultdict(dict))
         for r in rows:
             if r["task"] == task:
@@ -123,8 +123,8 @@ def draw_success(ax: Any, curves: dict[int, dict[int, float]], label: str, colou
     """One success curve on ``ax``: the mean over seeds, a band of ± one standard error, the seeds in the label."""
     frames, mean, error = mean_and_error(curves)
     (line,) = ax.plot(frames, mean, color=colour, lw=2, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
-    low = [m - e for m, e in zip(mean, error)]
-    high = [m + e for m, e in zip(mean, error)]
+    low = [m - e for m, e in zip(mean, error, strict=True)]
+    high = [m + e for m, e in zip(mean, error, strict=True)]
     ax.fill_between(frames, low, high, color=line.get_color(), alpha=0.2, lw=0)
 
 
@@ -146,7 +146,7 @@ def plot_headline(rows: list[dict], task: str, out: Path) -> Path | None:
         return None
     plt = pyplot()
     fig, axes = plt.subplots(1, len(families), figsize=(5.2 * len(families), 3.6), squeeze=False)
-    for ax, (family, variants) in zip(axes[0], families):
+    for ax, (family, variants) in zip(axes[0], families, strict=True):
         for variant in variants:
             draw_success(ax, seed_curves(rows, task, variant), variant, COLOURS[variant])
         style_success_panel(ax, f"{task}: {family}", legend_size=9)
@@ -157,7 +157,9 @@ def plot_headline(rows: list[dict], task: str, out: Path) -> Path | None:
 
 def plot_headlines(rows: list[dict], folder: Path) -> list[Path]:
     """:func:`plot_headline` for every task in ``rows``, as ``folder/headline_<task>.png``."""
-    written = [plot_headline(rows, task, Path(folder) / f"headline_{task}.png") for task in sorted({r["task"] for r in rows})]
+    written = [
+        plot_headline(rows, task, Path(folder) / f"headline_{task}.png") for task in sorted({r["task"] for r in rows})
+    ]
     return [p for p in written if p is not None]
 
 
@@ -176,7 +178,9 @@ def main() -> None:
     parser.add_argument("files", nargs="*", type=Path)
     parser.add_argument("-o", "--out", type=Path, default=Path("curves.png"))
     parser.add_argument("--headline", type=Path, default=None, help="draw the headline figures into this folder")
-    parser.add_argument("--all", action="store_true", help="redraw every committed figure from docs/results/results.json")
+    parser.add_argument(
+        "--all", action="store_true", help="redraw every committed figure from docs/results/results.json"
+    )
     args = parser.parse_args()
     if args.all:
         import plot_study
@@ -185,7 +189,9 @@ def main() -> None:
         rows = read_rows([docs / "results" / "results.json"])
         print(plot_runs([docs / "results" / "results.json"], docs / "results" / "curves.png"))
         print(*plot_headlines(rows, docs / "results"), sep="\n")
-        print(*(plot_study.plot_factor(rows, name, docs / f"study_{name}.png") for name in plot_study.FACTORS), sep="\n")
+        print(
+            *(plot_study.plot_factor(rows, name, docs / f"study_{name}.png") for name in plot_study.FACTORS), sep="\n"
+        )
         return
     if not args.files:
         parser.error("give results files, or --all")

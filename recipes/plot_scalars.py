@@ -28,7 +28,9 @@ def scalar_file(run_dir: Path, name: str) -> Path:
     """
     path = run_dir / run_dir.name / "scalars" / f"{name}.csv"
     if not path.is_file():
-        raise FileNotFoundError(f"run {str(run_dir)!r} has no scalar {name!r} (looked for {str(path)!r}; logger.backend=csv writes it)")
+        raise FileNotFoundError(
+            f"run {str(run_dir)!r} has no scalar {name!r} (looked for {str(path)!r}; logger.backend=csv writes it)"
+        )
     return path
 
 

@@ -89,7 +89,7 @@ def plot_factor(rows: list[dict], name: str, out: Path) -> Path:
     tasks = list(dict.fromkeys(task for task, _, _ in present))
     plt = pyplot()
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.6), squeeze=False)
-    for ax, task in zip(axes[0], tasks):
+    for ax, task in zip(axes[0], tasks, strict=True):
         for _, variant, label in (s for s in present if s[0] == task):
             draw_success(ax, seed_curves(rows, task, variant), label)
         style_success_panel(ax, task, legend_size=8)

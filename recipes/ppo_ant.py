@@ -66,7 +66,8 @@ def main(argv: list[str]) -> dict[str, float]:
     accepting = accepting_indices(cfg)
     num_states = len(target_machine(cfg)[0].states)
 
-    # ---------------------------------------------------------------- envs: train copies and one copy per evaluation episode
+    # ---------------------------------------------------------------- envs:
+    # train copies and one copy per evaluation episode
     stats, norm = observation_norms(cfg, cfg.seed)  # model.obs_norm: fixed in the envs, or running
     train_env = make_target_env(cfg, table, stats, cfg.seed, num_envs=cfg.env.num_envs)
     eval_env = make_target_env(cfg, table, stats, cfg.seed + 10_000, num_envs=cfg.eval.episodes)
@@ -124,7 +125,9 @@ def main(argv: list[str]) -> dict[str, float]:
             next_ckpt += cfg.checkpoint.every
         run.log(metrics, frames)
         bar.update(data.numel())
-        bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"))
+        bar.set_postfix(
+            ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-")
+        )
     bar.close()
     collector.shutdown()
 

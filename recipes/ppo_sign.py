@@ -121,7 +121,9 @@ def main(argv: list[str]) -> dict[str, float]:
             next_ckpt += cfg.checkpoint.every
         run.log(metrics, frames)
         bar.update(data.numel())
-        bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"))
+        bar.set_postfix(
+            ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-")
+        )
     bar.close()
     collector.shutdown()
 

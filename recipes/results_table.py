@@ -50,7 +50,11 @@ def first_success(rows: list[dict], level: float = 0.8) -> int | None:
 def held(rows: list[dict]) -> bool:
     """≥ 0.8 reached, no later evaluation below 0.6, final ≥ 0.8."""
     first = next((i for i, r in enumerate(rows) if r["eval_success_rate"] >= 0.8), None)
-    return first is not None and min(r["eval_success_rate"] for r in rows[first:]) >= 0.6 and rows[-1]["eval_success_rate"] >= 0.8
+    return (
+        first is not None
+        and min(r["eval_success_rate"] for r in rows[first:]) >= 0.6
+        and rows[-1]["eval_success_rate"] >= 0.8
+    )
 
 
 def table(rows: list[dict], tasks: tuple[str, ...] = TASK_ORDER) -> str:
@@ -99,7 +103,9 @@ def blocks(rows: list[dict]) -> dict[Path, str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--results", type=Path, default=RESULTS)
-    parser.add_argument("--write", action="store_true", help="rewrite the blocks in docs/results/README.md and README.md")
+    parser.add_argument(
+        "--write", action="store_true", help="rewrite the blocks in docs/results/README.md and README.md"
+    )
     args = parser.parse_args()
     rows = read_rows([args.results])
     if not args.write:

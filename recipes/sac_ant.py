@@ -81,7 +81,8 @@ def main(argv: list[str]) -> dict[str, float]:
         gamma=cfg.loss.gamma,
         alpha_init=cfg.loss.alpha_init,
         loss_function=cfg.loss.loss_function,
-        reward_key="reward" if table is None else "shaped_reward",  # NRT: the translated reward; "reward" stays the task's
+        # NRT: the translated reward; "reward" stays the task's
+        reward_key="reward" if table is None else "shaped_reward",
     )
     optim = torch.optim.Adam(loss_module.trainable_parameters(), lr=cfg.optim.lr, fused=True)
     buffer = replay_buffer(cfg, target_machine(cfg)[0], table, crm=uses_crm(cfg.variant))  # *-crm: counterfactual rows
@@ -97,7 +98,8 @@ def main(argv: list[str]) -> dict[str, float]:
     collector = make_collector(
         cfg, make_train_env, train_env, actor, compile_policy=compile_enabled(cfg),
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
-        init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,  # a resume refills with its policy
+        # a resume refills with its policy
+        init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,
     )  # fmt: skip
     run = RunRecord(cfg, run_dir, exp_name, frames, state, saved_buffer)  # logger, results file, checkpoints, curve
     warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
@@ -124,7 +126,9 @@ def main(argv: list[str]) -> dict[str, float]:
                 loss_module.soft_update(cfg.loss.tau)
                 updates += 1
             metrics.update({f"train/{k}": float(v.detach()) for k, v in out.items() if k.startswith("loss_")})
-            metrics.update({"train/alpha": float(out["alpha"].detach()), "train/entropy": float(out["entropy"].detach())})
+            metrics.update(
+                {"train/alpha": float(out["alpha"].detach()), "train/entropy": float(out["entropy"].detach())}
+            )
         collector.update_policy_weights_()
 
         metrics.update({"train/updates": updates, "rm/coverage": float(visited.float().mean())})
@@ -138,7 +142,9 @@ def main(argv: list[str]) -> dict[str, float]:
             next_ckpt += cfg.checkpoint.every
         run.log(metrics, frames)
         bar.update(data.numel())
-        bar.set_postfix(ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-"))
+        bar.set_postfix(
+            ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-")
+        )
     bar.close()
     collector.shutdown()
 

@@ -43,7 +43,9 @@ def parse_args() -> argparse.Namespace:
 
 def commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -68,7 +70,7 @@ def main() -> None:
         "rollout_steps": args.rollout_steps,
         "greedy_return": greedy,
         "training_episodes": stats["episodes"],
-        "samples_per_state": dict(zip(map(str, rm.states), potentials.counts.tolist())),
+        "samples_per_state": dict(zip(map(str, rm.states), potentials.counts.tolist(), strict=True)),
         "command": "python recipes/train_source.py " + " ".join(sys.argv[1:]),
         "commit": commit(),
     }

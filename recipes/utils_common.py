@@ -154,12 +154,16 @@ def setup_torch(cfg: Config) -> None:
 
 
 def compile_enabled(cfg: Config) -> bool:
-    """``compile``, unless no C++ compiler is on ``PATH`` (torch.compile builds C++ for the CPU): then ``False``, said once."""
+    """``compile``, unless no C++ compiler is on ``PATH`` (torch.compile builds C++ for the CPU): then ``False``,
+    said once."""
     if not cfg.compile:
         return False
     if any(shutil.which(name) for name in (os.environ.get("CXX", "g++"), "c++", "clang++")):
         return True
-    print("compile=true: torch.compile needs a C++ compiler on PATH (none found, set CXX or install g++); training eagerly")
+    print(
+        "compile=true: torch.compile needs a C++ compiler on PATH (none found, set CXX or install g++); "
+        "training eagerly"
+    )
     return False
 
 
@@ -211,7 +215,13 @@ class RunRecord:
     """
 
     def __init__(
-        self, cfg: Config, run_dir: Path, exp_name: str, frames: int, state: dict[str, Any], buffer: ReplayBuffer | None = None
+        self,
+        cfg: Config,
+        run_dir: Path,
+        exp_name: str,
+        frames: int,
+        state: dict[str, Any],
+        buffer: ReplayBuffer | None = None,
     ) -> None:
         self.cfg, self.run_dir, self.exp_name, self.state, self.buffer = cfg, run_dir, exp_name, state, buffer
         self.logger = make_logger(cfg, run_dir, exp_name)
@@ -241,7 +251,9 @@ class RunRecord:
         self.checkpoint(frames)
         plot_runs([self.results], self.curve, title=self.exp_name)
         print(self.progress.line(frames, final))
-        print(f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.4g} after {frames} frames")
+        print(
+            f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.4g} after {frames} frames"
+        )
         print(f"results: {self.results}; curve: {self.curve}")
         return final
 
@@ -259,7 +271,8 @@ def resume(cfg: Config, state: dict[str, Any], buffer: ReplayBuffer | None = Non
     if frames >= cfg.collector.total_frames and not cfg.eval.only:
         raise SystemExit(
             f"checkpoint.resume={cfg.checkpoint.resume} is at {frames} frames, collector.total_frames="
-            f"{cfg.collector.total_frames}: nothing left to train (raise collector.total_frames, or evaluate it with eval.only=true)"
+            f"{cfg.collector.total_frames}: nothing left to train "
+            "(raise collector.total_frames, or evaluate it with eval.only=true)"
         )
     held = f" (buffer {'restored' if restored else 'empty'})" if buffer is not None else ""
     print(f"resumed from {cfg.checkpoint.resume} at {frames} frames{held}")
@@ -347,7 +360,8 @@ def save_checkpoint(
 
 
 def functional_keys_renamed(module: Any, saved: dict[str, Any]) -> dict[str, Any]:
-    """``saved`` with a functional TorchRL loss's ``<net>_params.<name>`` keys renamed ``<net>.<name>`` where ``module`` has those.
+    """``saved`` with a functional TorchRL loss's ``<net>_params.<name>`` keys renamed ``<net>.<name>`` where
+    ``module`` has those.
 
     A loss built with ``functional=False`` holds ``<net>.<name>``; keys ``module`` already has, and a
     ``saved`` whose keys all match, are returned as they are.
@@ -519,7 +533,8 @@ def results_file(run_dir: Path, resumed_at: int | None) -> Path:
     Example:
         >>> import tempfile
         >>> folder = Path(tempfile.mkdtemp())
-        >>> _ = (folder / "results.jsonl").write_text("".join(json.dumps({"frames": f}) + "\\n" for f in (100, 200, 300)))
+        >>> _ = (folder / "results.jsonl").write_text(
+        ...     "".join(json.dumps({"frames": f}) + "\\n" for f in (100, 200, 300)))
         >>> path = results_file(folder, resumed_at=200)
         results.jsonl: 1 row after the checkpoint's 200 frames dropped (the resumed run plays them again)
         >>> [json.loads(line)["frames"] for line in path.read_text().splitlines()]
@@ -537,5 +552,8 @@ def results_file(run_dir: Path, resumed_at: int | None) -> Path:
     if dropped:
         path.write_text("".join(line + "\n" for line in kept), encoding="utf-8")
         noun = "row" if dropped == 1 else "rows"
-        print(f"{path.name}: {dropped} {noun} after the checkpoint's {resumed_at} frames dropped (the resumed run plays them again)")
+        print(
+            f"{path.name}: {dropped} {noun} after the checkpoint's {resumed_at} frames dropped "
+            "(the resumed run plays them again)"
+        )
     return path

@@ -273,13 +273,14 @@ def maybe_translate(cfg: Config, used: bool) -> RewardTable | None:
         return None
     table, facts = translated_table(cfg)
     print(f"match: {facts['match']['kind']} {facts['match']['state_map']}, γ_R = {facts['gamma_R']}")
-    print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}, failure penalty {facts['failure_penalty']}, "
-          f"terminal potential {facts['terminal_potential']!r}")
+    print(f"translated potentials: {[round(p, 4) for p in facts['potentials']]}, "
+          f"failure penalty {facts['failure_penalty']}, terminal potential {facts['terminal_potential']!r}")
     return table
 
 
 def checkpoint_options(cfg: Config) -> dict[str, Any]:
-    """``{"checkpoints": (...)}`` when the config sets the sparse MuJoCo checkpoints (their count sets the machine), else ``{}``."""
+    """``{"checkpoints": (...)}`` when the config sets the sparse MuJoCo checkpoints (their count sets the machine),
+    else ``{}``."""
     checkpoints = cfg.env.get("checkpoints")  # the chain and Sign configs have no such key
     return {} if checkpoints is None else {"checkpoints": tuple(checkpoints)}
 
@@ -318,7 +319,14 @@ def make_target_env(
     options = env_options(cfg) | ({"num_envs": num_envs} if num_envs > 1 else {})
     crm = uses_crm(cfg.variant)  # a counterfactual buffer re-steps stored data: labels and the env's terminated
     env = make_stacked_env(
-        cfg.env.name, table, one_hot=one_hot, write_labels=crm, write_env_terminated=crm, seed=seed, **machine, **options
+        cfg.env.name,
+        table,
+        one_hot=one_hot,
+        write_labels=crm,
+        write_env_terminated=crm,
+        seed=seed,
+        **machine,
+        **options,
     )
     env.append_transform(DoubleToFloat(in_keys=["observation"]))
     if obs_stats is not None:
@@ -398,7 +406,9 @@ def make_models(
     else:  # the MLP's outputs: the mean; the scale is the head's parameter
         outputs = n_act
         head = AddStateIndependentNormalScale(n_act, scale_mapping="exp", init_value=math.log(cfg.model.default_scale))
-    actor_net = nn.Sequential(MLP(in_features=n_obs, out_features=outputs, num_cells=hidden, activation_class=nn.Tanh), head)
+    actor_net = nn.Sequential(
+        MLP(in_features=n_obs, out_features=outputs, num_cells=hidden, activation_class=nn.Tanh), head
+    )
     critic_net = MLP(in_features=n_obs, out_features=1, num_cells=hidden, activation_class=nn.Tanh)
     for net, gain in ((actor_net, 1.0), (critic_net, 0.01)):
         for layer in net.modules():
@@ -434,10 +444,20 @@ def make_ppo_loss(
     has no closed-form entropy: the loss would sample it on every mini-batch for nothing).
 
     Raises:
-        SystemExit: ``loss.target_kl`` neither null nor a positive number.
+        SystemExit: ``loss.target_kl`` neither null nor a positive number; ``loss.ppo_epochs`` not a positive
+            integer; ``loss.mini_batch_size`` not an integer from 1 to ``collector.frames_per_batch``.
     """
+    epochs, size, frames = cfg.loss.ppo_epochs, cfg.loss.mini_batch_size, cfg.collector.frames_per_batch
+    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
+        raise SystemExit(f"loss.ppo_epochs must be a positive integer, got {epochs!r}")
+    if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= frames:
+        raise SystemExit(
+            f"loss.mini_batch_size must be an integer from 1 to collector.frames_per_batch ({frames}), got {size!r}"
+        )
     target_kl = cfg.loss.target_kl
-    if target_kl is not None and (isinstance(target_kl, bool) or not isinstance(target_kl, (int, float)) or target_kl <= 0):
+    if target_kl is not None and (
+        isinstance(target_kl, bool) or not isinstance(target_kl, (int, float)) or target_kl <= 0
+    ):
         raise SystemExit(f"loss.target_kl must be a positive number or null, got {target_kl!r}")
     advantage = GAE(gamma=cfg.loss.gamma, lmbda=cfg.loss.gae_lambda, value_network=critic, average_gae=False)
     loss_module = ClipPPOLoss(
@@ -519,7 +539,9 @@ def ppo_epochs(
             for group in optim.param_groups:
                 group["lr"] = lr * max(0.0, 1 - step / max(total_updates, 1))
 
-    for epoch in range(cfg.loss.ppo_epochs):
+    passes = 0
+    for _ in range(cfg.loss.ppo_epochs):
+        passes += 1
         with torch.no_grad():
             advantage(data)
         flat = data.select(*loss_module.in_keys, "advantage", "value_target", strict=False).reshape(-1)
@@ -534,7 +556,7 @@ def ppo_epochs(
             continue
         anneal(planned)  # the schedule's rate after the mini-batches left out
         break
-    return losses, planned, epoch + 1
+    return losses, planned, passes
 
 
 def accepting_indices(cfg: Config) -> list[int]:
@@ -612,7 +634,9 @@ def evaluation(cfg: Config, env: TransformedEnv, actor: ProbabilisticActor, acce
     steps, initial = cfg.env.max_steps, target_machine(cfg)[0].initial_index
     metrics = evaluate(env, actor, cfg.eval.episodes, accepting, max_steps=steps, initial=initial)
     if cfg.eval.sampled_episodes:
-        metrics.update(evaluate(env, actor, cfg.eval.sampled_episodes, accepting, sampled=True, max_steps=steps, initial=initial))
+        metrics.update(
+            evaluate(env, actor, cfg.eval.sampled_episodes, accepting, sampled=True, max_steps=steps, initial=initial)
+        )
     return metrics
 
 

@@ -89,7 +89,8 @@ class TanhNormalSACLoss(nn.Module):
         >>> from tensordict.nn import NormalParamExtractor
         >>> actor_net = nn.Sequential(nn.Linear(3, 4), NormalParamExtractor())
         >>> q_nets = nn.ModuleList(nn.Bilinear(2, 3, 1) for _ in range(2))
-        >>> loss = TanhNormalSACLoss(actor_net, q_nets, obs_key="observation", low=-torch.ones(2), high=torch.ones(2), gamma=0.99)
+        >>> loss = TanhNormalSACLoss(actor_net, q_nets, obs_key="observation", low=-torch.ones(2), high=torch.ones(2),
+        ...                          gamma=0.99)
         >>> batch = TensorDict({"observation": torch.randn(5, 3), "action": torch.rand(5, 2) * 2 - 1,
         ...     "next": {"observation": torch.randn(5, 3), "reward": torch.randn(5, 1),
         ...              "terminated": torch.zeros(5, 1, dtype=torch.bool)}}, [5])
@@ -165,7 +166,8 @@ class TanhNormalSACLoss(nn.Module):
         )
 
     def trainable_parameters(self) -> list[nn.Parameter]:
-        """The parameters the optimiser trains: the actor's, the Q networks', the temperature (not the delayed copies)."""
+        """The parameters the optimiser trains: the actor's, the Q networks', the temperature (not the delayed
+        copies)."""
         return [*self.actor_net.parameters(), *self.q_nets.parameters(), self.log_alpha]
 
     @torch.no_grad()

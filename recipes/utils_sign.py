@@ -41,10 +41,17 @@ class SignNet(nn.Module):
 
     def __init__(self, cfg: Config, image_shape: torch.Size, num_states: int, out_features: int) -> None:
         super().__init__()
-        self.cnn = ConvNet(num_cells=list(cfg.model.channels), kernel_sizes=[8, 4, 3], strides=[4, 2, 1], activation_class=nn.ReLU)
+        self.cnn = ConvNet(
+            num_cells=list(cfg.model.channels), kernel_sizes=[8, 4, 3], strides=[4, 2, 1], activation_class=nn.ReLU
+        )
         with torch.no_grad():
             flat = self.cnn(torch.zeros(1, *image_shape)).shape[-1]
-        self.head = MLP(in_features=flat + num_states, out_features=out_features, num_cells=[cfg.model.hidden], activation_class=nn.ReLU)
+        self.head = MLP(
+            in_features=flat + num_states,
+            out_features=out_features,
+            num_cells=[cfg.model.hidden],
+            activation_class=nn.ReLU,
+        )
 
     def forward(self, pixels: torch.Tensor, onehot: torch.Tensor | None = None) -> torch.Tensor:
         features = self.cnn(pixels)

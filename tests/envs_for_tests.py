@@ -23,7 +23,9 @@ from torchrl_nrt.transforms import (
 )
 
 COUNT_RM = "0\n[2]\n(0, 1, 'two', ConstantRewardFunction(0))\n(1, 2, 'four', ConstantRewardFunction(10))\n"
-CHEETAH_CONDITIONS = {p: {"key": "x_position", "op": ">", "value": v} for p, v in zip("cefga", [2, 4, 6, 8, 10])}
+CHEETAH_CONDITIONS = {
+    p: {"key": "x_position", "op": ">", "value": v} for p, v in zip("cefga", [2, 4, 6, 8, 10], strict=True)
+}
 
 
 def count_rm() -> RewardMachine:
@@ -75,7 +77,9 @@ def cheetah_rm() -> RewardMachine:
 
 def cheetah_with_stack(depth: int = 4) -> TransformedEnv:
     rm = cheetah_rm()
-    return TransformedEnv(cheetah_base(), Compose(StepCounter(50), *rm_stack(rm, CHEETAH_CONDITIONS, depth, RewardTable.from_machine(rm))))
+    return TransformedEnv(
+        cheetah_base(), Compose(StepCounter(50), *rm_stack(rm, CHEETAH_CONDITIONS, depth, RewardTable.from_machine(rm)))
+    )
 
 
 def scripted_column(labels: torch.Tensor, terminated: torch.Tensor, rm_text: str, column: int) -> TransformedEnv:
@@ -107,4 +111,6 @@ def counting_env_with_fused_stack(max_steps: int = 6) -> TransformedEnv:
 
 def cheetah_with_fused_stack() -> TransformedEnv:
     rm = cheetah_rm()
-    return TransformedEnv(cheetah_base(), Compose(StepCounter(50), fused_stack(rm, CHEETAH_CONDITIONS, RewardTable.from_machine(rm))))
+    return TransformedEnv(
+        cheetah_base(), Compose(StepCounter(50), fused_stack(rm, CHEETAH_CONDITIONS, RewardTable.from_machine(rm)))
+    )

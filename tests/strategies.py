@@ -61,7 +61,9 @@ def random_machine(rng: random.Random, num_states: int, props: list[str], num_ed
         text = " & ".join(("!" if rng.random() < 0.4 else "") + p for p in lits)
         if rng.random() < 0.3:
             text = f"{text} | {rng.choice(props)}"
-        edges.append(Edge(rng.choice(live), rng.randrange(num_states), Formula.parse(text), ConstantReward(rng.random())))
+        edges.append(
+            Edge(rng.choice(live), rng.randrange(num_states), Formula.parse(text), ConstantReward(rng.random()))
+        )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return RewardMachine(0, terminals, edges, propositions=props)

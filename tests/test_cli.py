@@ -91,8 +91,13 @@ def test_check_lints_are_warnings_then_errors_with_strict(tmp_path):
     result = nrt("check", str(path), "--exclusive", "b,bb")
     assert result.returncode == 0, result.stderr
     assert f"warning: {path}:7: state 3 is unreachable from the initial state 0 [unreachable-state]" in result.stderr
-    assert f"warning: {path}:2: terminal state 4 is listed but no edge enters it [terminal-never-entered]" in result.stderr
-    assert f"warning: {path}:5: proposition 'bb' occurs in one formula only (a typo?) [single-use-proposition]" in result.stderr
+    assert (
+        f"warning: {path}:2: terminal state 4 is listed but no edge enters it [terminal-never-entered]" in result.stderr
+    )
+    assert (
+        f"warning: {path}:5: proposition 'bb' occurs in one formula only (a typo?) [single-use-proposition]"
+        in result.stderr
+    )
     typo_free = tmp_path / "typo_free.rm"
     typo_free.write_text(LINTED.replace("'!bb'", "'!b'"))  # no overlap left for --strict to refuse first
     assert nrt("check", str(typo_free)).returncode == 0
@@ -129,5 +134,11 @@ def test_check_env_propositions_must_cover_the_machine(tmp_path):
                     "(1, 1, '!Z', ConstantRewardFunction(0))\n(1, 2, 'Z', ConstantRewardFunction(1))\n")
     result = nrt("check", str(path), "--env", "NChain-F")
     assert result.returncode == 1
-    assert f"error: {path}:5: proposition 'Z' is not produced by the labeler (it produces ['A', 'B', 'C', 'D', 'E', 'F'])" in result.stderr
-    assert nrt("check", str(DATA.parent.parent / "torchrl_nrt/envs/machines/nchain_f.rm"), "--env", "NChain-F").returncode == 0
+    assert (
+        f"error: {path}:5: proposition 'Z' is not produced by the labeler (it produces ['A', 'B', 'C', 'D', 'E', 'F'])"
+        in result.stderr
+    )
+    assert (
+        nrt("check", str(DATA.parent.parent / "torchrl_nrt/envs/machines/nchain_f.rm"), "--env", "NChain-F").returncode
+        == 0
+    )

@@ -23,7 +23,7 @@ def reference_trace(rm, labels):
     for b in range(batch):
         u = rm.initial_index
         for t in range(steps):
-            props = frozenset(p for p, on in zip(rm.propositions, labels[t, b].tolist()) if on)
+            props = frozenset(p for p, on in zip(rm.propositions, labels[t, b].tolist(), strict=True) if on)
             u, tr = ref.step(u, props)
             states[t, b], transitions[t, b] = u, tr
     return states, transitions
@@ -63,9 +63,12 @@ def test_table_and_clauses_agree_with_reference_on_random_machines(rm, seed):
     table_rm, clause_rm = CompiledRewardMachine(rm), CompiledRewardMachine(rm, max_table_bits=-1)
     table, clauses = table_rm.step(u, labels), clause_rm.step(u, labels)
     ref = ReferenceStepper(rm)
-    want = [ref.step(ui, frozenset(p for p, on in zip(rm.propositions, row) if on)) for ui, row in zip(u.tolist(), labels.tolist())]
-    assert list(zip(table[0].tolist(), table[1].tolist())) == want
-    assert list(zip(clauses[0].tolist(), clauses[1].tolist())) == want
+    want = [
+        ref.step(ui, frozenset(p for p, on in zip(rm.propositions, row, strict=True) if on))
+        for ui, row in zip(u.tolist(), labels.tolist(), strict=True)
+    ]
+    assert list(zip(table[0].tolist(), table[1].tolist(), strict=True)) == want
+    assert list(zip(clauses[0].tolist(), clauses[1].tolist(), strict=True)) == want
     next_states = [w[0] for w in want]  # next_state alone: the states of step, in both modes and through the machine
     assert table_rm.next_state(u, labels).tolist() == clause_rm.next_state(u, labels).tolist() == next_states
     assert rm.next_state(u, labels).tolist() == next_states
@@ -85,7 +88,9 @@ def test_label_errors_are_typed(cheetah_rm):
     u = torch.zeros(3, dtype=torch.int64)
     with pytest.raises(LabelError, match=r"labels must be a bool tensor, got dtype torch\.float32"):
         cheetah_rm.next_state(u, torch.zeros(3, 5))
-    with pytest.raises(LabelError, match=r"labels must have 5 entries in their last dim \(one per proposition\), got shape \(3, 4\)"):
+    with pytest.raises(
+        LabelError, match=r"labels must have 5 entries in their last dim \(one per proposition\), got shape \(3, 4\)"
+    ):
         cheetah_rm.next_state(u, torch.zeros(3, 4, dtype=torch.bool))
     with pytest.raises(LabelError, match=r"labels of shape \(2, 5\) do not match states of shape \(3,\)"):
         cheetah_rm.next_state(u, torch.zeros(2, 5, dtype=torch.bool))

@@ -52,7 +52,10 @@ def test_overrides_are_read_as_yaml_and_kept(load):
     ("override", "message"),
     [
         ("env.nme=SparseAnt", r"override 'env.nme=SparseAnt': unknown key 'nme' \(known: \[.*'name'"),
-        ("nev.name=SparseAnt", r"override 'nev.name=SparseAnt': unknown section 'nev' \(sections of the top level: \[.*'env'"),
+        (
+            "nev.name=SparseAnt",
+            r"override 'nev.name=SparseAnt': unknown section 'nev' \(sections of the top level: \[.*'env'",
+        ),
         ("seed=abc", r"override 'seed=abc': seed takes a whole number, got a string 'abc'"),
         ("optim.lr=fast", r"override 'optim.lr=fast': optim.lr takes a number, got a string 'fast'"),
         ("model.hidden=64", r"override 'model.hidden=64': model.hidden takes a list, got a whole number 64"),
@@ -93,9 +96,15 @@ def test_a_tasks_block_sets_its_env_s_values_and_the_command_line_still_wins(loa
 @pytest.mark.parametrize(
     ("block", "message"),
     [
-        ("model: {default_scal: 0.5}", r"config_x.yaml: tasks.SparseAnt.model.default_scal: unknown key 'default_scal'"),
+        (
+            "model: {default_scal: 0.5}",
+            r"config_x.yaml: tasks.SparseAnt.model.default_scal: unknown key 'default_scal'",
+        ),
         ("modl: {default_scale: 0.5}", r"config_x.yaml: tasks.SparseAnt.modl.default_scale: unknown section 'modl'"),
-        ("model: {hidden: 64}", r"config_x.yaml: tasks.SparseAnt.model.hidden: model.hidden takes a list, got a whole number 64"),
+        (
+            "model: {hidden: 64}",
+            r"config_x.yaml: tasks.SparseAnt.model.hidden: model.hidden takes a list, got a whole number 64",
+        ),
     ],
 )
 def test_a_bad_tasks_entry_fails_naming_the_file_and_the_entry(monkeypatch, tmp_path, block, message):
@@ -107,4 +116,5 @@ def test_a_bad_tasks_entry_fails_naming_the_file_and_the_entry(monkeypatch, tmp_
     path.write_text(text + f"\ntasks:\n  SparseAnt: {{{block}}}\n")
     with pytest.raises(SystemExit, match=message):
         load_config(path, [], ["ppo-nrt-reward"])
-    assert load_config(path, ["env.name=SparseHopper"], ["ppo-nrt-reward"]).env.name == "SparseHopper"  # other tasks unaffected
+    # other tasks unaffected
+    assert load_config(path, ["env.name=SparseHopper"], ["ppo-nrt-reward"]).env.name == "SparseHopper"

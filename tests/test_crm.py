@@ -1,4 +1,5 @@
-"""Counterfactual replay (CRM): every sampled row replayed from each RM state, exactly as the transforms would step it."""
+"""Counterfactual replay (CRM): every sampled row replayed from each RM state, exactly as the transforms would step
+it."""
 
 from __future__ import annotations
 
@@ -78,7 +79,8 @@ def test_counterfactual_rows_equal_the_transforms_stepped_from_each_state(seed):
     # came through the stack's Python path, whose float64 reward agrees with the tensors to float32 rounding)
     real = batch["rm_state"] == stored["rm_state"]
     terminal = torch.tensor([rm.state_index(s) for s in rm.terminal_states], dtype=torch.int64)
-    assert real.sum() == 120 - int(torch.isin(stored["rm_state"], terminal).sum())  # a stored terminal start has no twin
+    # a stored terminal start has no twin
+    assert real.sum() == 120 - int(torch.isin(stored["rm_state"], terminal).sum())
     for key in STEPPED:
         torch.testing.assert_close(batch["next", key][real], stored["next", key][real], msg=key)
 
@@ -101,7 +103,9 @@ def test_terminal_states_are_excluded_and_bad_states_refused():
         "(1, 3, 'c', ConstantRewardFunction(-1))\n(4, 1, 'a', ConstantRewardFunction(0))"
     )
     assert counterfactual_states(rm) == [0, 1, 4] and counterfactual_states(rm, "reachable") == [0, 1]
-    with pytest.raises(NRTError, match=r"non-terminal state indices of the machine \(0\.\.4, terminal: \[2, 3\]\), got \[0, 2\]"):
+    with pytest.raises(
+        NRTError, match=r"non-terminal state indices of the machine \(0\.\.4, terminal: \[2, 3\]\), got \[0, 2\]"
+    ):
         CounterfactualReplayBuffer(rm, states=[0, 2], storage=LazyTensorStorage(4))
     with pytest.raises(NRTError, match="'non_terminal' or 'reachable', got 'all'"):
         CounterfactualReplayBuffer(rm, states="all", storage=LazyTensorStorage(4))
@@ -200,4 +204,7 @@ def test_counterfactuals_on_cuda():
     batch = rb.sample()
     assert batch["next", "rm_state"].device.type == "cuda"
     cpu = CounterfactualReplayBuffer(rm, table, storage=LazyTensorStorage(30), batch_size=30)
-    torch.testing.assert_close(rb.counterfactuals(data)["next", "shaped_reward"].cpu(), cpu.counterfactuals(data.cpu())["next", "shaped_reward"])
+    torch.testing.assert_close(
+        rb.counterfactuals(data)["next", "shaped_reward"].cpu(),
+        cpu.counterfactuals(data.cpu())["next", "shaped_reward"],
+    )

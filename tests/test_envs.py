@@ -27,7 +27,11 @@ def test_sparse_ants_shipped_machine_is_the_a3_chain_with_eight_checkpoints():
 
 
 def test_unknown_env_name():
-    with pytest.raises(NRTError, match=r"no reward machine is shipped for 'Nope'; known: \['CheetahLoop', 'MiniworldSign', 'MiniworldSignWithTrap', 'NChain-5', 'NChain-9', 'NChain-F', 'SignWithTrap'"):
+    with pytest.raises(
+        NRTError,
+        match=r"no reward machine is shipped for 'Nope'; known: \['CheetahLoop', 'MiniworldSign', "
+        r"'MiniworldSignWithTrap', 'NChain-5', 'NChain-9', 'NChain-F', 'SignWithTrap'",
+    ):
         load_rm("Nope")
     assert machine_names() == sorted(machine_names())
 
@@ -99,7 +103,9 @@ def test_another_machine_goes_in_as_rm_and_conditions_in_both_builders():
     fused = make_stacked_env("NChain-5", RewardTable.from_machine(rm), rm=rm, conditions=conditions)
     for env in (separate, fused):
         torch.manual_seed(0)
-        data = env.rollout(30, lambda td: td.set("action", torch.zeros((), dtype=torch.int64)), break_when_any_done=True)
+        data = env.rollout(
+            30, lambda td: td.set("action", torch.zeros((), dtype=torch.int64)), break_when_any_done=True
+        )
         assert data["next", "rm_state"][-1].item() == 1 and data["next", "position"][-1].item() >= 3
     with pytest.raises(NRTError, match=r"make_env\('NChain-5'\): give both rm and conditions or neither"):
         make_env("NChain-5", rm=rm)

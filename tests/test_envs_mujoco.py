@@ -68,7 +68,11 @@ def test_no_control_penalty_is_zero_until_the_goal():
 
 
 def test_checkpoint_options_are_checked():
-    with pytest.raises(NRTError, match=r"needs increasing checkpoints before the goal, got checkpoints=\(1\.0, 3\.0, 2\.0, 4\.0\), goal=5\.0"):
+    with pytest.raises(
+        NRTError,
+        match=r"needs increasing checkpoints before the goal, got checkpoints=\(1\.0, 3\.0, 2\.0, 4\.0\), "
+        r"goal=5\.0",
+    ):
         checkpoint_conditions((1.0, 3.0, 2.0, 4.0), 5.0)
     with pytest.raises(NRTError, match=r"'SparseAnt' does not take option\(s\) \['speed'\]"):
         make_env("SparseAnt", speed=3)
@@ -80,7 +84,7 @@ def test_custom_checkpoints_move_the_labels():
     env = make_env("SparseAnt", checkpoints=(0.1, 0.2, 0.3, 0.4), goal=0.5)
     labeler = env.transform[-2]
     values = [c.value for c in labeler.conditions]
-    assert dict(zip(labeler.propositions, values)) == {"a": 0.5, "c": 0.1, "e": 0.2, "f": 0.3, "g": 0.4}
+    assert dict(zip(labeler.propositions, values, strict=True)) == {"a": 0.5, "c": 0.1, "e": 0.2, "f": 0.3, "g": 0.4}
     env.close()
 
 
@@ -135,13 +139,16 @@ def test_vector_copies_step_like_single_envs_and_reset_alone():
         def play(td):
             return td.set("action", actions[:, next(steps)])
 
+        def replay(own):
+            return lambda td: td.set("action", next(own))
+
         data = batched.rollout(200, play, break_when_any_done=False)
         done = data["next", "done"].squeeze(-1)
         assert done.any(-1).all(), "a random Hopper falls within 200 steps"
         for i, env in enumerate(singles):
             end = int(done[i].nonzero()[0])
             own = iter(actions[i, : end + 1])
-            alone = env.rollout(end + 1, lambda td: td.set("action", next(own)))
+            alone = env.rollout(end + 1, replay(own))
             torch.testing.assert_close(data["next", "observation"][i, : end + 1], alone["next", "observation"])
             assert data["next", "rm_state"][i, : end + 1].tolist() == alone["next", "rm_state"].tolist()
             if end + 1 < 200:  # the finished copy restarts from the initial RM state, the other goes on
@@ -203,7 +210,7 @@ def test_a_denser_target_machine_pays_every_checkpoint():
     table = translate(source.potentials, match(source.rm, target), target)
     phi = table.potentials.tolist()
     inner = phi[:-1]  # states 0..8 along the chain, then the goal
-    assert all(b > a for a, b in zip(inner, inner[1:])), phi  # strictly rising: every checkpoint pays
+    assert all(b > a for a, b in zip(inner, inner[1:], strict=False)), phi  # strictly rising: every checkpoint pays
     assert phi[0] == 0.0 and phi[-1] == pytest.approx(500.0) and max(phi) == pytest.approx(500.0)
 
 
@@ -231,5 +238,9 @@ def test_ant_without_contact_forces_observes_the_first_27_entries(num_envs):
 
 
 def test_contact_forces_off_is_refused_where_the_robot_observes_none():
-    with pytest.raises(NRTError, match=r"contact_forces=False applies to SparseAnt \(Ant-v5's contact forces\), 'SparseHopper' observes none"):
+    with pytest.raises(
+        NRTError,
+        match=r"contact_forces=False applies to SparseAnt \(Ant-v5's contact forces\), "
+        r"'SparseHopper' observes none",
+    ):
         make_env("SparseHopper", contact_forces=False)

@@ -103,7 +103,10 @@ def test_naive_shaping_pays_ten_per_object():
 
 def test_partial_resets_in_a_batch():
     env = make_env("NChain-5", batch_size=[2], max_steps=6)
-    actions = iter([torch.tensor([FORWARD, BACKWARD]), torch.tensor([FORWARD, BACKWARD]), torch.tensor([GRAB, FORWARD])] + [torch.tensor([FORWARD, FORWARD])] * 10)
+    actions = iter(
+        [torch.tensor([FORWARD, BACKWARD]), torch.tensor([FORWARD, BACKWARD]), torch.tensor([GRAB, FORWARD])]
+        + [torch.tensor([FORWARD, FORWARD])] * 10
+    )
     data = env.rollout(8, lambda td: td.set("action", next(actions)), break_when_any_done=False)
     # env 0 takes the flag at step 3 and restarts on g; env 1 keeps going until truncation at 6
     assert data["next", "done"].squeeze(-1)[0].tolist() == [False, False, True, False, False, False, False, False]

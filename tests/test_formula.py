@@ -58,8 +58,8 @@ def test_evaluate_dnf_and_tensor_agree(text):
     assignments = list(itertools.product([False, True], repeat=len(props)))
     labels = torch.tensor(assignments)
     by_tensor = f.evaluate_tensor(labels, props).tolist()
-    for row, tensor_value in zip(assignments, by_tensor):
-        values = dict(zip(props, row))
+    for row, tensor_value in zip(assignments, by_tensor, strict=True):
+        values = dict(zip(props, row, strict=True))
         direct = f.evaluate(values)
         by_dnf = any(all(values[p] for p in pos) and not any(values[n] for n in neg) for pos, neg in f.dnf())
         assert direct == tensor_value == by_dnf

@@ -105,7 +105,8 @@ def labels_on_grid(rm, conditions, xs: torch.Tensor) -> torch.Tensor:
 
 @pytest.fixture(scope="module")
 def shipped_cheetah():
-    env = make_env("SparseHalfCheetah", checkpoints=(2.0, 4.0, 6.0, 8.0))  # the paper's A.3 positions, as in the task text
+    # the paper's A.3 positions, as in the task text
+    env = make_env("SparseHalfCheetah", checkpoints=(2.0, 4.0, 6.0, 8.0))
     yield env
     env.close()
 

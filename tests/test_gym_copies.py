@@ -66,5 +66,7 @@ def test_copies_replay_the_wrapped_vector_env_exactly(env_id):
 def test_bad_input_is_named():
     with pytest.raises(NRTError, match=r"GymCopies\('Ant-v5'\): num_envs must be positive, got 0"):
         GymCopies("Ant-v5", 0)
-    with pytest.raises(NRTError, match=r"GymCopies\('CartPole-v1'\): the action space must be a Box, got Discrete\(2\)"):
+    with pytest.raises(
+        NRTError, match=r"GymCopies\('CartPole-v1'\): the action space must be a Box, got Discrete\(2\)"
+    ):
         GymCopies("CartPole-v1", 2)

@@ -49,9 +49,13 @@ def test_paper_nchain_overlaps_vanish_with_one_hot_checkpoints(nchain_rm):
 
 
 def test_unknown_propositions():
-    with pytest.raises(UnknownPropositionError, match=r"<text>:3: formula 'a & q' uses undeclared proposition\(s\) \['q'\]"):
+    with pytest.raises(
+        UnknownPropositionError, match=r"<text>:3: formula 'a & q' uses undeclared proposition\(s\) \['q'\]"
+    ):
         RewardMachine.from_text("0\n[1]\n(0, 1, 'a&q', RewardControl())\n", propositions=["a", "b"])
-    with pytest.raises(UnknownPropositionError, match=r"exclusive group \['a', 'z'\] names unknown proposition\(s\) \['z'\]"):
+    with pytest.raises(
+        UnknownPropositionError, match=r"exclusive group \['a', 'z'\] names unknown proposition\(s\) \['z'\]"
+    ):
         RewardMachine.from_text("0\n[1]\n(0, 1, 'a', RewardControl())\n", exclusive=[("a", "z")])
 
 
@@ -76,7 +80,9 @@ def test_no_match_stays_with_reward_zero(cheetah_rm):
 def test_no_match_error_requires_complete_edges():
     with pytest.raises(RewardMachineError, match=r"no edge leaving state 0 fires when exactly \[\] hold"):
         RewardMachine.from_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(5))\n", no_match="error")
-    rm = RewardMachine.from_text("0\n[1]\n(0, 0, '!a', RewardControl())\n(0, 1, 'a', RewardControl())\n", no_match="error")
+    rm = RewardMachine.from_text(
+        "0\n[1]\n(0, 0, '!a', RewardControl())\n(0, 1, 'a', RewardControl())\n", no_match="error"
+    )
     assert rm.no_match == "error"
 
 

@@ -1,4 +1,5 @@
-"""The SAC and DQN recipes' set-up and loop run in this process on tiny budgets (subprocess tests: test_recipes_dqn_sac)."""
+"""The SAC and DQN recipes' set-up and loop run in this process on tiny budgets (subprocess tests:
+test_recipes_dqn_sac)."""
 
 from __future__ import annotations
 
@@ -56,7 +57,11 @@ def test_dqn_nchain_main_in_process(recipes, tmp_path):
     assert updates[32] == 0 and updates[64] == 2 and updates[256] == 2 * 7  # warm from the 2nd batch of 32
     # ε anneals from 1 over the 128 frames after warm-up: 1 - 0.95 x 32 / 128 after the first warm batch
     eps = dict(scalar(run, "train/epsilon"))
-    assert eps[32] == 1.0 and eps[64] == pytest.approx(1 - 0.95 * 32 / 128, abs=1e-5) and eps[256] == pytest.approx(0.05, abs=1e-5)
+    assert (
+        eps[32] == 1.0
+        and eps[64] == pytest.approx(1 - 0.95 * 32 / 128, abs=1e-5)
+        and eps[256] == pytest.approx(0.05, abs=1e-5)
+    )
 
 
 @pytest.mark.parametrize("variant", ["dqn-crm", "dqn-nrt-crm"])
@@ -69,14 +74,15 @@ def test_dqn_nchain_with_counterfactual_experiences(recipes, tmp_path, variant):
     from torchrl_nrt.replay import CounterfactualReplayBuffer
 
     args = [
-        f"variant={variant}", "collector.total_frames=128", "collector.frames_per_batch=32", "collector.init_random_frames=64",
-        "eval.interval=64", "buffer.batch_size=60", "loss.num_updates=1", "model.hidden=[16]", "logger.backend=csv",
-        f"logger.dir={tmp_path}",
+        f"variant={variant}", "collector.total_frames=128", "collector.frames_per_batch=32",
+        "collector.init_random_frames=64", "eval.interval=64", "buffer.batch_size=60", "loss.num_updates=1",
+        "model.hidden=[16]", "logger.backend=csv", f"logger.dir={tmp_path}",
     ]  # fmt: skip
     final = dqn_nchain.main(args)
     assert 0.0 <= final["eval/success_rate"] <= 1.0
     buffer = make_replay_buffer(load_config(dqn_nchain.CONFIG, args, DQN_VARIANTS), None)
-    assert isinstance(buffer, CounterfactualReplayBuffer) and buffer.num_counterfactuals == 5  # NChain-9: 5 inner states
+    # NChain-9: 5 inner states
+    assert isinstance(buffer, CounterfactualReplayBuffer) and buffer.num_counterfactuals == 5
     assert buffer.batch_size == 60  # stored steps, as the plain buffer draws; x 5 states = 300 rows per gradient step
     with pytest.raises(SystemExit, match="needs model.rm_observation=true"):
         make_replay_buffer(load_config(dqn_nchain.CONFIG, [*args, "model.rm_observation=false"], DQN_VARIANTS), None)

@@ -131,9 +131,10 @@ def test_ppo_ant_main_in_process(recipes, tmp_path):
     import ppo_ant
 
     args = [
-        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=2", "loss.mini_batch_size=128",
-        "env.num_envs=4", "env.max_steps=50", "eval.first=512", "eval.interval=512", "eval.episodes=2",
-        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "variant=ppo-nrt-rm-reward", "collector.num_workers=1",
+        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=2",
+        "loss.mini_batch_size=128", "env.num_envs=4", "env.max_steps=50", "eval.first=512", "eval.interval=512",
+        "eval.episodes=2", "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false",
+        "variant=ppo-nrt-rm-reward", "collector.num_workers=1",
     ]  # fmt: skip
     final = ppo_ant.main(args)
     assert set(final) >= {"eval/success_rate", "eval/return", "eval/final_rm_state"}
@@ -144,7 +145,9 @@ def test_ppo_ant_main_in_process(recipes, tmp_path):
     checkpoint = torch.load(run / "checkpoint.pt", weights_only=False)
     assert checkpoint["frames"] == 1024
     # the learning rate fell linearly over the 2 batches x 2 epochs x 4 mini-batches
-    lr = [float(line.split(",")[1]) for line in (run / run.name / "scalars" / "train" / "lr.csv").read_text().splitlines()]
+    lr = [
+        float(line.split(",")[1]) for line in (run / run.name / "scalars" / "train" / "lr.csv").read_text().splitlines()
+    ]
     assert lr == pytest.approx([3e-4 * 0.5, 0.0])
 
 
@@ -240,10 +243,10 @@ def test_target_kl_stops_the_passes_and_keeps_the_learning_rate_schedule(recipes
     import ppo_ant
 
     args = [
-        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=2", "loss.mini_batch_size=128",
-        "env.num_envs=4", "env.max_steps=50", "eval.first=1024", "eval.interval=1024", "eval.episodes=1",
-        "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "collector.num_workers=1", "optim.lr=0.05",
-        "loss.target_kl=1e-5",
+        "collector.total_frames=1024", "collector.frames_per_batch=512", "loss.ppo_epochs=2",
+        "loss.mini_batch_size=128", "env.num_envs=4", "env.max_steps=50", "eval.first=1024", "eval.interval=1024",
+        "eval.episodes=1", "logger.backend=csv", f"logger.dir={tmp_path}", "compile=false", "collector.num_workers=1",
+        "optim.lr=0.05", "loss.target_kl=1e-5",
     ]  # fmt: skip
     ppo_ant.main(args)
     run = tmp_path / "SparseAnt-ppo-nrt-reward-s0"
@@ -259,6 +262,12 @@ def test_target_kl_stops_the_passes_and_keeps_the_learning_rate_schedule(recipes
     assert {float(s["step"]) for s in optim_state.values()} == {4.0}  # 2 batches x 2 mini-batches
     with pytest.raises(SystemExit, match=r"loss.target_kl must be a positive number or null, got 0"):
         ppo_ant.main([*args[:-1], "loss.target_kl=0"])
+    with pytest.raises(SystemExit, match=r"loss.ppo_epochs must be a positive integer, got 0"):
+        ppo_ant.main([*args[:-1], "loss.ppo_epochs=0"])
+    frames = next(arg for arg in args if arg.startswith("collector.frames_per_batch=")).split("=")[1]
+    message = rf"loss.mini_batch_size must be an integer from 1 to collector.frames_per_batch \({frames}\), got 4096"
+    with pytest.raises(SystemExit, match=message):
+        ppo_ant.main([*args[:-1], "loss.mini_batch_size=4096"])
 
 
 def test_compile_falls_back_without_a_compiler(recipes, monkeypatch, capsys):
@@ -298,7 +307,9 @@ def test_worker_processes_split_the_copies_and_replay_distinct_resets(recipes):
     first = data["observation"][..., 0, :].reshape(4, -1)  # each copy's first observation
     assert len({tuple(row.tolist()) for row in first}) == 4
     with pytest.raises(SystemExit, match=r"env.num_envs=3 copies do not split over collector.num_workers=2 workers"):
-        copies_per_worker(load_config(RECIPES / "config_ppo_ant.yaml", ["env.num_envs=3", "collector.num_workers=2"], VARIANTS))
+        copies_per_worker(
+            load_config(RECIPES / "config_ppo_ant.yaml", ["env.num_envs=3", "collector.num_workers=2"], VARIANTS)
+        )
 
 
 def test_evaluation_scores_a_machine_without_accepting_states_by_its_loops(recipes):
@@ -349,7 +360,9 @@ def test_recipe_loss_steps_as_torchrl_functional_loss_and_loads_its_checkpoint(r
     from utils_ppo import make_models, make_ppo_loss, make_target_env, make_update, ppo_epochs
     from variants import PPO_VARIANTS as VARIANTS
 
-    overrides = ["env.name=SparseHopper", "collector.frames_per_batch=64", "loss.mini_batch_size=16", "loss.ppo_epochs=2"]
+    overrides = [
+        "env.name=SparseHopper", "collector.frames_per_batch=64", "loss.mini_batch_size=16", "loss.ppo_epochs=2"
+    ]
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", overrides, VARIANTS)
     env = make_target_env(cfg, None, (torch.zeros(11), torch.ones(11)), 3, num_envs=2)
     torch.manual_seed(0)
@@ -377,7 +390,9 @@ def test_recipe_loss_steps_as_torchrl_functional_loss_and_loads_its_checkpoint(r
     assert load_checkpoint(tmp_path / "checkpoint.pt", {"loss": fresh, "optim": fresh_optim}) == (64, False)
     assert torch.equal(torch.cat([p.detach().flatten() for p in fresh.parameters()]), params[True])
     state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
-    state["loss"]["actor_network_params.module.0.nonsense"] = state["loss"].pop("actor_network_params.module.0.module.0.0.bias")
+    state["loss"]["actor_network_params.module.0.nonsense"] = state["loss"].pop(
+        "actor_network_params.module.0.module.0.0.bias"
+    )
     torch.save(state, tmp_path / "broken.pt")
     with pytest.raises(RuntimeError, match="nonsense"):
         load_checkpoint(tmp_path / "broken.pt", {"loss": fresh})
@@ -395,7 +410,9 @@ def test_resuming_a_checkpoint_at_its_budget_says_so_instead_of_training_on(reci
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", [*base, "collector.total_frames=4096"], VARIANTS)
     with pytest.raises(SystemExit, match=r"is at 4096 frames, collector.total_frames=4096: nothing left to train"):
         resume(cfg, {"loss": module})
-    cfg = load_config(RECIPES / "config_ppo_ant.yaml", [*base, "collector.total_frames=4096", "eval.only=true"], VARIANTS)
+    cfg = load_config(
+        RECIPES / "config_ppo_ant.yaml", [*base, "collector.total_frames=4096", "eval.only=true"], VARIANTS
+    )
     assert resume(cfg, {"loss": module}) == 4096
     cfg = load_config(RECIPES / "config_ppo_ant.yaml", [*base, "collector.total_frames=8192"], VARIANTS)
     assert resume(cfg, {"loss": module}) == 4096
@@ -412,7 +429,9 @@ def test_evaluation_counts_the_episodes_the_env_ended_without_success(recipes):
     for name, n_obs, n_act, fell in (("SparseHopper", 11, 3, 1.0), ("SparseHalfCheetah", 17, 6, 0.0)):
         cfg = load_config(RECIPES / "config_ppo_ant.yaml", [f"env.name={name}", "env.max_steps=300"], VARIANTS)
         env = make_target_env(cfg, None, (torch.zeros(n_obs), torch.ones(n_obs)), 2, num_envs=3)
-        full_torque = TensorDictModule(lambda obs: torch.ones(*obs.shape[:-1], n_act), ["observation"], ["action"])
+        full_torque = TensorDictModule(
+            lambda obs, n_act=n_act: torch.ones(*obs.shape[:-1], n_act), ["observation"], ["action"]
+        )
         scored = evaluate(env, full_torque, 3, accepting_indices(cfg), max_steps=300)
         assert scored["eval/success_rate"] == 0.0, name
         assert scored["eval/termination_rate"] == fell, name
@@ -447,7 +466,11 @@ def test_state_independent_scale_starts_at_the_default_and_ignores_the_state(rec
     from utils_ppo import make_models, make_ppo_loss, make_target_env
     from variants import PPO_VARIANTS as VARIANTS
 
-    cfg = load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHopper", "env.max_steps=40", "model.scale=independent"], VARIANTS)
+    cfg = load_config(
+        RECIPES / "config_ppo_ant.yaml",
+        ["env.name=SparseHopper", "env.max_steps=40", "model.scale=independent"],
+        VARIANTS,
+    )
     env = make_target_env(cfg, None, (torch.zeros(11), torch.ones(11)), 0, num_envs=3)
     torch.manual_seed(0)
     actor, critic = make_models(cfg, env)

@@ -12,7 +12,8 @@ from torchrl.objectives import ClipPPOLoss
 pytest.importorskip("ray")
 pytestmark = [
     pytest.mark.ray,
-    pytest.mark.filterwarnings("ignore:RayCollector iteration started:UserWarning"),  # workers start from the pickled policy
+    # workers start from the pickled policy
+    pytest.mark.filterwarnings("ignore:RayCollector iteration started:UserWarning"),
     pytest.mark.filterwarnings("ignore::DeprecationWarning"),
     pytest.mark.filterwarnings("ignore::FutureWarning"),
 ]

@@ -39,7 +39,15 @@ TINY_ANT = [*TINY, "env.num_envs=2", "collector.num_workers=1"]  # two env copie
 def test_ppo_ant_smoke(tmp_path, variant):
     # the shipped collector: two worker processes (here with 2 copies each)
     result = subprocess.run(
-        [sys.executable, str(RECIPES / "ppo_ant.py"), f"variant={variant}", f"logger.dir={tmp_path}", *TINY, "env.num_envs=4", "eval.sampled_episodes=1"],
+        [
+            sys.executable,
+            str(RECIPES / "ppo_ant.py"),
+            f"variant={variant}",
+            f"logger.dir={tmp_path}",
+            *TINY,
+            "env.num_envs=4",
+            "eval.sampled_episodes=1",
+        ],
         capture_output=True,
         text=True,
         timeout=600,
@@ -104,7 +112,18 @@ def test_ppo_ant_evaluates_a_checkpoint(tmp_path):
 def test_train_source_writes_an_artifact(tmp_path):
     out = tmp_path / "nchain5.json"
     result = subprocess.run(
-        [sys.executable, str(RECIPES / "train_source.py"), "--env", "NChain-5", "--frames", "20000", "--num-envs", "64", "--out", str(out)],
+        [
+            sys.executable,
+            str(RECIPES / "train_source.py"),
+            "--env",
+            "NChain-5",
+            "--frames",
+            "20000",
+            "--num-envs",
+            "64",
+            "--out",
+            str(out),
+        ],
         capture_output=True,
         text=True,
         timeout=300,
@@ -118,7 +137,12 @@ def test_train_source_writes_an_artifact(tmp_path):
 
 def test_compare_a22_runs(tmp_path):
     out = tmp_path / "a22.md"
-    result = subprocess.run([sys.executable, str(RECIPES / "compare_a22.py"), "--out", str(out)], capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, str(RECIPES / "compare_a22.py"), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     assert "φ(2) > φ(1) > φ(0) > φ(3) > φ(4)" in out.read_text()
 
@@ -129,11 +153,14 @@ def test_ppo_ant_with_a_generated_machine(tmp_path):
     folder.mkdir()
     names = {"c": "cp1", "e": "cp2", "f": "cp3", "g": "cp4", "a": "goal"}
     text = "0\n[5]\n" + "".join(
-        f"({k}, {k}, '!{n}', RewardControl())\n({k}, {k + 1}, '{n}', RewardControl())\n" for k, n in enumerate(["cp1", "cp2", "cp3", "cp4"])
+        f"({k}, {k}, '!{n}', RewardControl())\n({k}, {k + 1}, '{n}', RewardControl())\n"
+        for k, n in enumerate(["cp1", "cp2", "cp3", "cp4"])
     ) + "(4, 4, '!goal', RewardControl())\n(4, 5, 'goal', ConstantRewardFunction(1000))\n"
     (folder / "machine.rm").write_text(text)
     xs = {"cp1": 1.0, "cp2": 2.0, "cp3": 3.0, "cp4": 4.0, "goal": 5.0}
-    (folder / "labeler.json").write_text(json.dumps({p: {"key": "x_position", "op": ">", "value": x} for p, x in xs.items()}))
+    (folder / "labeler.json").write_text(
+        json.dumps({p: {"key": "x_position", "op": ">", "value": x} for p, x in xs.items()})
+    )
     assert set(names.values()) == set(xs)
     result = subprocess.run(
         [sys.executable, str(RECIPES / "ppo_ant.py"), f"env.machine_dir={folder}", f"logger.dir={tmp_path}", *TINY_ANT],
@@ -161,7 +188,11 @@ SIGN_MATCHES = {  # the paired source's machine is the target's: an isomorphism,
 
 @pytest.mark.parametrize(
     ("variant", "env"),
-    [("ppo-nrt-rm-reward", "MiniworldSign"), ("ppo-nrt-reward", "MiniworldSignWithTrap"), ("naive-shaping", "MiniworldSignWithTrap")],
+    [
+        ("ppo-nrt-rm-reward", "MiniworldSign"),
+        ("ppo-nrt-reward", "MiniworldSignWithTrap"),
+        ("naive-shaping", "MiniworldSignWithTrap"),
+    ],
 )
 def test_ppo_sign_smoke(tmp_path, display, variant, env):
     """Each pair with its paired source by default (``nrt.source: null``): TextSign, SignWithTrap for the trap."""
@@ -207,7 +238,9 @@ def test_translated_table_takes_the_study_knobs(monkeypatch):
     table, facts = translated_table(cfg)
     assert facts["potentials"][0] == 0.0 and facts["potentials"][4] == pytest.approx(200.0)
     assert table.failure_penalty == 0.0 and facts["terminal_potential"] == "zero" and table.gamma == 1.0
-    default, facts = translated_table(load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHalfCheetah"], VARIANTS))
+    default, facts = translated_table(
+        load_config(RECIPES / "config_ppo_ant.yaml", ["env.name=SparseHalfCheetah"], VARIANTS)
+    )
     assert facts["terminal_potential"] == "keep" and default.failure_penalty == 100.0
 
 
@@ -221,7 +254,10 @@ def test_summarize_results_reports_first_success_and_later_drops(tmp_path):
     path = tmp_path / "results.json"
     path.write_text(json.dumps(rows), encoding="utf-8")
     out = subprocess.run(
-        [sys.executable, str(RECIPES / "summarize_results.py"), "--results", str(path), "--task", "NChain-9", "--variant", "dqn"],
+        [
+            sys.executable, str(RECIPES / "summarize_results.py"), "--results", str(path), "--task", "NChain-9",
+            "--variant", "dqn",
+        ],
         capture_output=True, text=True, timeout=60,
     )
     assert out.returncode == 0, out.stderr
@@ -243,7 +279,14 @@ def test_plot_scalars_summarises_csv_logs(tmp_path, monkeypatch):
         scalars.mkdir(parents=True)
         (scalars / "success_rate.csv").write_text("".join(f"{1024 * (i + 1)},{v}\n" for i, v in enumerate(values)))
     out = tmp_path / "plot.png"
-    args = [sys.executable, str(RECIPES / "plot_scalars.py"), str(tmp_path / "run-a"), str(tmp_path / "run-b"), "-o", str(out)]
+    args = [
+        sys.executable,
+        str(RECIPES / "plot_scalars.py"),
+        str(tmp_path / "run-a"),
+        str(tmp_path / "run-b"),
+        "-o",
+        str(out),
+    ]
     result = subprocess.run(args, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "run-a: train/success_rate last-quarter mean 0.750" in result.stdout  # mean of the last 2 of 8 points

@@ -31,13 +31,22 @@ def test_table_counts_first_success_and_holding(report):
     _, results_table = report
 
     def row(seed, frames, success, variant="ppo-nrt-reward"):
-        return {"task": "SparseAnt", "variant": variant, "seed": seed, "frames": frames, "eval_success_rate": success, "eval_return": 0.0}
+        return {
+            "task": "SparseAnt",
+            "variant": variant,
+            "seed": seed,
+            "frames": frames,
+            "eval_success_rate": success,
+            "eval_return": 0.0,
+        }
 
     rows = [row(0, 100, 0.2), row(0, 200, 0.9), row(0, 300, 0.8), row(1, 100, 0.9), row(1, 200, 0.5), row(1, 300, 1.0)]
     rows += [row(0, 100, 1.0, "ppo-nrt-reward/study")]  # a tagged study row: not a headline variant
     lines = results_table.table(rows).splitlines()
     assert lines[2:] == ["| SparseAnt | ppo-nrt-reward | 0, 1 | 300 | 200 / 100 | 1 of 2 | 0.90 |"]
-    with pytest.raises(SystemExit, match=r"README.md: no <!-- results-table:start --> \.\.\. <!-- results-table:end --> block"):
+    with pytest.raises(
+        SystemExit, match=r"README.md: no <!-- results-table:start --> \.\.\. <!-- results-table:end --> block"
+    ):
         results_table.replace_block("no markers here", "x", Path("README.md"))
 
 
@@ -51,7 +60,9 @@ def test_headline_figures_have_few_lines_and_fixed_colours(report, tmp_path):
     original = plot_results.save_figure
 
     def keep(fig, out, dpi):
-        drawn[out.name] = [(ax.get_title(), [(line.get_label(), line.get_color()) for line in ax.get_lines()]) for ax in fig.axes]
+        drawn[out.name] = [
+            (ax.get_title(), [(line.get_label(), line.get_color()) for line in ax.get_lines()]) for ax in fig.axes
+        ]
         return original(fig, out, dpi)
 
     plot_results.save_figure = keep
@@ -59,7 +70,9 @@ def test_headline_figures_have_few_lines_and_fixed_colours(report, tmp_path):
         paths = plot_results.plot_headlines(rows, tmp_path)
     finally:
         plot_results.save_figure = original
-    assert {p.name for p in paths} >= {"headline_SparseAnt.png", "headline_SparseHalfCheetah.png", "headline_NChain-9.png"}
+    assert {p.name for p in paths} >= {
+        "headline_SparseAnt.png", "headline_SparseHalfCheetah.png", "headline_NChain-9.png"
+    }
     for panels in drawn.values():
         for _, lines in panels:
             assert 1 <= len(lines) <= 6
@@ -75,7 +88,9 @@ def test_every_study_factor_draws_from_rows_that_exist(report, tmp_path):
 
     rows = plot_results.read_rows([results_table.RESULTS])
     for name, (_, settings) in plot_study.FACTORS.items():
-        missing = [(task, variant) for task, variant, _ in settings if not plot_results.seed_curves(rows, task, variant)]
+        missing = [
+            (task, variant) for task, variant, _ in settings if not plot_results.seed_curves(rows, task, variant)
+        ]
         assert missing == [], f"factor {name}: no rows for {missing}"
         assert plot_study.plot_factor(rows, name, tmp_path / f"{name}.png").stat().st_size > 0
     with pytest.raises(SystemExit, match=r"factor 'fraction': no rows for any of \[\('SparseHalfCheetah'"):

@@ -7,7 +7,10 @@ from torchrl_nrt import RewardMachine
 from torchrl_nrt.errors import RewardTableError
 from torchrl_nrt.rm.reward_table import RewardTable, potentials_tensor
 
-CHAIN = "0\n[3]\n(0, 1, 'a', ConstantRewardFunction(0))\n(1, 2, 'b', ConstantRewardFunction(0))\n(2, 3, 'c', ConstantRewardFunction(1))\n"
+CHAIN = (
+    "0\n[3]\n(0, 1, 'a', ConstantRewardFunction(0))\n(1, 2, 'b', ConstantRewardFunction(0))\n"
+    "(2, 3, 'c', ConstantRewardFunction(1))\n"
+)
 
 
 def test_shaping_values_follow_eq4():
@@ -26,7 +29,12 @@ def test_machine_rewards_are_kept_on_request():
     rm = RewardMachine.from_text(CHAIN)
     table = RewardTable.potential_shaping(rm, [0.0, 0.0, 0.0, 0.0], gamma=1.0, keep_machine_rewards=True)
     assert table.reward(torch.tensor([2]), torch.tensor([3]), torch.tensor([2]), torch.tensor([True])).item() == 1.0
-    assert RewardTable.from_machine(rm).reward(torch.tensor([2]), torch.tensor([3]), torch.tensor([2]), torch.tensor([True])).item() == 1.0
+    assert (
+        RewardTable.from_machine(rm)
+        .reward(torch.tensor([2]), torch.tensor([3]), torch.tensor([2]), torch.tensor([True]))
+        .item()
+        == 1.0
+    )
 
 
 def test_potentials_errors_name_the_states():
@@ -44,7 +52,10 @@ def test_potentials_errors_name_the_states():
 def test_table_size_check():
     rm = RewardMachine.from_text(CHAIN)
     other = RewardMachine.from_text("0\n[1]\n(0, 1, 'a', RewardControl())\n")
-    with pytest.raises(RewardTableError, match="the reward table has 3 transitions and 2 states, the machine 7 transitions and 4 states"):
+    with pytest.raises(
+        RewardTableError,
+        match="the reward table has 3 transitions and 2 states, the machine 7 transitions and 4 states",
+    ):
         RewardTable.from_machine(other).check_machine(rm)
 
 
@@ -77,6 +88,13 @@ def test_failure_penalty_errors():
         RewardTable(table.coefficients, table.shaping, table.potentials, 1.0, "keep", 2.0)
     with pytest.raises(RewardTableError, match=r"terminal must have shape \(4,\) \(one per state\), got \(2,\)"):
         RewardTable(table.coefficients, table.shaping, table.potentials, 1.0, "keep", 2.0, [True, False])
-    other = RewardMachine.from_text(CHAIN.replace("[3]", "[2, 3]").replace("(2, 3, 'c', ConstantRewardFunction(1))\n", "(1, 3, 'c', ConstantRewardFunction(1))\n"))
-    with pytest.raises(RewardTableError, match=r"failure_penalty counts states \[3\] as terminal, the machine's terminal states are \[2, 3\]"):
+    other = RewardMachine.from_text(
+        CHAIN.replace("[3]", "[2, 3]").replace(
+            "(2, 3, 'c', ConstantRewardFunction(1))\n", "(1, 3, 'c', ConstantRewardFunction(1))\n"
+        )
+    )
+    with pytest.raises(
+        RewardTableError,
+        match=r"failure_penalty counts states \[3\] as terminal, the machine's terminal states are \[2, 3\]",
+    ):
         table.with_failure_penalty(rm, 1.0).check_machine(other)

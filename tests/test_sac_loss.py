@@ -1,4 +1,5 @@
-"""The SAC recipe's loss (recipes/utils_sac.TanhNormalSACLoss) against TorchRL's SACLoss: same losses, same gradients."""
+"""The SAC recipe's loss (recipes/utils_sac.TanhNormalSACLoss) against TorchRL's SACLoss: same losses, same
+gradients."""
 
 from __future__ import annotations
 
@@ -35,8 +36,12 @@ def make_pair(utils_sac, loss_function: str, low: torch.Tensor, high: torch.Tens
         in_keys=["loc", "scale"], spec=spec, distribution_class=TanhNormal,
         distribution_kwargs={"low": low, "high": high},
     )  # fmt: skip
-    qvalue = ValueOperator(MLP(in_features=N_OBS + N_ACT, out_features=1, num_cells=[16]), in_keys=["action", "observation"])
-    reference = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function=loss_function, delay_qvalue=True, action_spec=spec)
+    qvalue = ValueOperator(
+        MLP(in_features=N_OBS + N_ACT, out_features=1, num_cells=[16]), in_keys=["action", "observation"]
+    )
+    reference = SACLoss(
+        actor, qvalue, num_qvalue_nets=2, loss_function=loss_function, delay_qvalue=True, action_spec=spec
+    )
     reference.make_value_estimator(gamma=gamma)
     q_nets = nn.ModuleList(MLP(in_features=N_OBS + N_ACT, out_features=1, num_cells=[16]) for _ in range(2))
     loss = utils_sac.TanhNormalSACLoss(

@@ -44,7 +44,10 @@ def test_specs_on_real_gym_env():
 def test_specs_inside_and_outside_batched_workers(cls):
     rm = E.cheetah_rm()
     inner = cls(2, E.cheetah_with_fused_stack)
-    outer = TransformedEnv(cls(2, E.cheetah_base), Compose(StepCounter(50), E.fused_stack(rm, E.CHEETAH_CONDITIONS, RewardTable.from_machine(rm))))
+    outer = TransformedEnv(
+        cls(2, E.cheetah_base),
+        Compose(StepCounter(50), E.fused_stack(rm, E.CHEETAH_CONDITIONS, RewardTable.from_machine(rm))),
+    )
     counting = cls(2, functools.partial(E.counting_env_with_fused_stack, 5))
     try:
         for env in (inner, outer, counting):
@@ -75,7 +78,9 @@ def machine_and_table(seed: int, terminal_potential: str):
         rm = random_machine(rng, rng.randint(2, 6), props, rng.randint(2, 10))
     potentials = torch.rand(len(rm.states), generator=torch.Generator().manual_seed(seed)) * 10 - 5
     shaped = RewardTable.potential_shaping(rm, potentials, 0.9, keep_machine_rewards=True)
-    table = RewardTable(shaped.coefficients, torch.rand(rm.num_transitions) < 0.7, shaped.potentials, 0.9, terminal_potential)
+    table = RewardTable(
+        shaped.coefficients, torch.rand(rm.num_transitions) < 0.7, shaped.potentials, 0.9, terminal_potential
+    )
     if seed % 2:  # the env's own terminations outside the machine's terminal states pay a penalty
         table = table.with_failure_penalty(rm, 2.5)
     return rm, props, table
@@ -177,10 +182,15 @@ def test_transforms_appended_or_inserted_into_the_stack_run_in_place(scalar):
     conditions = scripted_conditions(props)
 
     def extras():
-        return RewardSum(in_keys=["reward"], out_keys=["env_return"]), RewardSum(in_keys=["shaped_reward"], out_keys=["shaped_return"])
+        return (
+            RewardSum(in_keys=["reward"], out_keys=["env_return"]),
+            RewardSum(in_keys=["shaped_reward"], out_keys=["shaped_return"]),
+        )
 
     first, last = extras()
-    expected_env = TransformedEnv(ScriptedLabelEnv(labels, scheduled), Compose(first, *E.rm_stack(rm, conditions, 4, table), last))
+    expected_env = TransformedEnv(
+        ScriptedLabelEnv(labels, scheduled), Compose(first, *E.rm_stack(rm, conditions, 4, table), last)
+    )
     fused = RewardMachineStack(rm, conditions, table, one_hot=True, scalar_path=scalar)
     env = TransformedEnv(ScriptedLabelEnv(labels, scheduled), fused)
     first, last = extras()
@@ -201,8 +211,9 @@ def test_removing_a_stage_of_the_stack_is_an_error():
 
     env = E.counting_env_with_fused_stack()
     env.transform.pop()  # the one-hot stage
-    with pytest.raises(NRTError, match=r"RewardMachineStack: its own stages \['LabelingTransform', 'RewardMachineTransform', "
-                       r"'RewardMachineReward', 'RewardMachineStateObservation'\] must stay together and in order, got "
+    with pytest.raises(NRTError, match=r"RewardMachineStack: its own stages \['LabelingTransform', "
+                       r"'RewardMachineTransform', 'RewardMachineReward', 'RewardMachineStateObservation'\] "
+                       r"must stay together and in order, got "
                        r"\['LabelingTransform', 'RewardMachineTransform', 'RewardMachineReward'\]"):
         env.rollout(3)
 
@@ -212,7 +223,10 @@ def test_a_table_for_another_machine_is_refused():
 
     rm = E.count_rm()
     other = RewardTable.from_machine(E.cheetah_rm())
-    with pytest.raises(RewardTableError, match=r"the reward table has \d+ transitions and 6 states, the machine 5 transitions and 3 states"):
+    with pytest.raises(
+        RewardTableError,
+        match=r"the reward table has \d+ transitions and 6 states, the machine 5 transitions and 3 states",
+    ):
         RewardMachineStack(rm, E.count_conditions(), other)
 
 
@@ -256,7 +270,11 @@ def test_scalar_labeler_reports_missing_and_misshapen_entries():
     from torchrl_nrt.transforms.conditions import condition_from_dict
 
     scalar = ScalarLabeler([condition_from_dict({"key": "x", "op": ">", "value": 1.0})])
-    with pytest.raises(MissingEntryError, match=r"LabelingTransform needs the entry 'x', which is missing; present: \['y'\]"):
+    with pytest.raises(
+        MissingEntryError, match=r"LabelingTransform needs the entry 'x', which is missing; present: \['y'\]"
+    ):
         scalar.bits(TensorDict({"y": torch.zeros(())}, []))
-    with pytest.raises(LabelError, match=r"entry 'x' has shape \(3,\), expected \(\) \(or give an 'index' into its last dim\)"):
+    with pytest.raises(
+        LabelError, match=r"entry 'x' has shape \(3,\), expected \(\) \(or give an 'index' into its last dim\)"
+    ):
         scalar.bits(TensorDict({"x": torch.zeros(3)}, []))

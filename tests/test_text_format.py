@@ -69,13 +69,19 @@ def test_continuing_machine():
         ("0\n[1]\n(0, 1, a, ConstantRewardFunction(1))\n", r"m\.rm:3: expected an edge"),
         ("0\n[1]\n(0, 1, '(a', ConstantRewardFunction(1))\n", r"m\.rm:3: unbalanced '\(' at column 0 in formula '\(a'"),
         ("0\n[1]\n(0, 1, 'a', RewardSomething())\n", r"m\.rm:3: unknown reward function 'RewardSomething'"),
-        ("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(x))\n", r"m\.rm:3: ConstantRewardFunction takes one number, got 'x'"),
+        (
+            "0\n[1]\n(0, 1, 'a', ConstantRewardFunction(x))\n",
+            r"m\.rm:3: ConstantRewardFunction takes one number, got 'x'",
+        ),
         ("0\n[1]\n(0, 1, 'a', RewardControl(2))\n", r"m\.rm:3: RewardControl\(\) takes no arguments, got '2'"),
         ("0\n[1]\n(x, 1, 'a', RewardControl())\n", r"m\.rm:3: source state must be a non-negative integer, got 'x'"),
         ("zero\n[1]\n", r"m\.rm:1: initial state must be a non-negative integer, got 'zero'"),
         ("0\n5\n", r"m\.rm:2: expected the terminal states as a list such as '\[5\]' or '\[\]'"),
         ("0\n", r"m\.rm: a reward machine needs an initial-state line and a terminal-states line"),
-        ("0\n[1]\n(0, 1, 'a', RewardControl())\n(1, 0, 'b', RewardControl())\n", r"m\.rm:4: edge leaves terminal state 1"),
+        (
+            "0\n[1]\n(0, 1, 'a', RewardControl())\n(1, 0, 'b', RewardControl())\n",
+            r"m\.rm:4: edge leaves terminal state 1",
+        ),
         ("1\n[1]\n", r"m\.rm:1: the initial state 1 is also terminal"),
     ],
 )

@@ -40,7 +40,10 @@ def test_specs_on_mock_env(depth):
 
 @pytest.mark.parametrize("depth", DEPTHS)
 def test_specs_on_mock_batched_env(depth):
-    env = TransformedEnv(CountingBatchedEnv(max_steps=torch.tensor([3, 5, 7]), batch_size=[3]), E.rm_stack(E.count_rm(), E.count_conditions(), depth))
+    env = TransformedEnv(
+        CountingBatchedEnv(max_steps=torch.tensor([3, 5, 7]), batch_size=[3]),
+        E.rm_stack(E.count_rm(), E.count_conditions(), depth),
+    )
     check_env_specs(env, break_when_any_done="both")
 
 
@@ -92,7 +95,7 @@ def reference_states(rm, labels, scheduled):
     for b in range(batch):
         u = rm.initial_index
         for t in range(steps):
-            props = frozenset(p for p, on in zip(rm.propositions, labels[t, b].tolist()) if on)
+            props = frozenset(p for p, on in zip(rm.propositions, labels[t, b].tolist(), strict=True) if on)
             u, _ = ref.step(u, props)
             out[t, b] = u
             if u in terminal or scheduled[t, b]:
@@ -222,7 +225,9 @@ def test_step_on_reset_takes_the_reset_transition():
     rm = RewardMachine.from_text("0\n[]\n(0, 1, '!a', ConstantRewardFunction(0))\n")
     env = TransformedEnv(
         ScriptedLabelEnv(torch.ones(5, 1, dtype=torch.bool)),
-        Compose(LabelingTransform(rm, scripted_conditions(rm.propositions)), RewardMachineTransform(rm, step_on_reset=True)),
+        Compose(
+            LabelingTransform(rm, scripted_conditions(rm.propositions)), RewardMachineTransform(rm, step_on_reset=True)
+        ),
     )
     assert env.reset()["rm_state"].item() == 1  # reset labels hold nothing, so '!a' fires
 
@@ -244,7 +249,10 @@ def test_explicit_reset_keeps_non_reset_envs():
 # ---------------------------------------------------------------- errors
 def test_labeler_errors_are_typed_and_pinned():
     rm = E.count_rm()
-    with pytest.raises(UnknownPropositionError, match=r"condition\(s\) for unknown proposition\(s\) \['six'\]; propositions: \['four', 'two'\]"):
+    with pytest.raises(
+        UnknownPropositionError,
+        match=r"condition\(s\) for unknown proposition\(s\) \['six'\]; propositions: \['four', 'two'\]",
+    ):
         LabelingTransform(rm, {**E.count_conditions(), "six": {"key": "observation", "op": ">", "value": 6}})
     with pytest.raises(UnknownPropositionError, match=r"no condition for proposition\(s\) \['two'\]"):
         LabelingTransform(rm, {"four": E.count_conditions()["four"]})
@@ -253,8 +261,10 @@ def test_labeler_errors_are_typed_and_pinned():
     with pytest.raises(NRTError, match=r"proposition 'two': unknown field\(s\) \['threshold'\]"):
         LabelingTransform(rm, {**E.count_conditions(), "two": {"key": "observation", "op": ">", "threshold": 2}})
     bad_key = LabelingTransform(rm, {**E.count_conditions(), "two": {"key": "x_position", "op": ">", "value": 2}})
-    with pytest.raises(MissingEntryError, match=r"LabelingTransform reads \['x_position'\], which the env does not provide"):
-        TransformedEnv(CountingEnv(), bad_key).observation_spec
+    with pytest.raises(
+        MissingEntryError, match=r"LabelingTransform reads \['x_position'\], which the env does not provide"
+    ):
+        _ = TransformedEnv(CountingEnv(), bad_key).observation_spec
 
 
 def test_label_function_output_is_checked():
@@ -273,7 +283,10 @@ def test_label_function_sees_action_and_next_observation():
         acted = td["action"].any(-1) if td is not None else torch.zeros_like(obs, dtype=torch.bool)
         return torch.stack([obs >= 4, acted & (obs >= 2)], dim=-1)
 
-    env = TransformedEnv(CountingEnv(max_steps=10), Compose(LabelingTransform(rm, fn=fn, in_keys=["observation", "action"]), RewardMachineTransform(rm)))
+    env = TransformedEnv(
+        CountingEnv(max_steps=10),
+        Compose(LabelingTransform(rm, fn=fn, in_keys=["observation", "action"]), RewardMachineTransform(rm)),
+    )
     check_env_specs(env, break_when_any_done="both")
     assert env.rollout(10, count_up(env))["next", "rm_state"].tolist() == [0, 1, 1, 2]
 
@@ -285,23 +298,33 @@ def test_missing_reward_term_is_reported():
         RewardMachineTransform(rm),
         RewardMachineReward(RewardTable.from_machine(rm)),
     ))
-    with pytest.raises(MissingEntryError, match=r"the table uses the env's reward term 'reward_ctrl', which the env does not provide"):
-        env.observation_spec
+    with pytest.raises(
+        MissingEntryError, match=r"the table uses the env's reward term 'reward_ctrl', which the env does not provide"
+    ):
+        _ = env.observation_spec
 
 
 def test_reward_table_must_fit_the_machine():
     rm = E.count_rm()
     other = E.cheetah_rm()
-    env = TransformedEnv(CountingEnv(), Compose(*E.rm_stack(rm, E.count_conditions(), 2), RewardMachineReward(RewardTable.from_machine(other))))
-    with pytest.raises(RewardTableError, match="the reward table has 16 transitions and 6 states, the tracked machine 5 transitions and 3 states"):
-        env.observation_spec
+    env = TransformedEnv(
+        CountingEnv(),
+        Compose(*E.rm_stack(rm, E.count_conditions(), 2), RewardMachineReward(RewardTable.from_machine(other))),
+    )
+    with pytest.raises(
+        RewardTableError,
+        match="the reward table has 16 transitions and 6 states, the tracked machine 5 transitions and 3 states",
+    ):
+        _ = env.observation_spec
 
 
 def test_rm_state_without_labeler_is_reported():
     env = TransformedEnv(CountingEnv(), RewardMachineTransform(E.count_rm()))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        with pytest.raises(MissingEntryError, match=r"RewardMachineTransform needs the entry 'rm_labels', which is missing"):
+        with pytest.raises(
+            MissingEntryError, match=r"RewardMachineTransform needs the entry 'rm_labels', which is missing"
+        ):
             env.rollout(3)
 
 

@@ -91,7 +91,7 @@ def test_nchain_f_onto_sparse_ants_eight_checkpoints_pays_every_checkpoint():
     assert None in found.state_map.values()  # some checkpoints have no source state
     table = translate(source.potentials, found, target, gamma=source.gamma, shaping="progress")
     phi = table.potentials.tolist()
-    assert phi[0] == 0.0 and all(b > a for a, b in zip(phi[:9], phi[1:9]))  # every checkpoint pays
+    assert phi[0] == 0.0 and all(b > a for a, b in zip(phi[:9], phi[1:9], strict=False))  # every checkpoint pays
 
 
 def test_sign_pairs_are_isomorphic_and_the_trap_maps_to_the_trap():
@@ -107,12 +107,18 @@ def test_accepting_and_failing_terminals_never_mix():
     good = RewardMachine.from_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(1))\n")
     bad = RewardMachine.from_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(-10))\n")
     assert not is_rm_isomorphic(good, bad)
-    with pytest.raises(MatchError, match=r"state kinds: source \{'accepting': 1, 'initial': 1\}, target \{'failing': 1, 'initial': 1\}"):
+    with pytest.raises(
+        MatchError,
+        match=r"state kinds: source \{'accepting': 1, 'initial': 1\}, target \{'failing': 1, 'initial': 1\}",
+    ):
         match(good, bad)
 
 
 def test_no_match_error_names_sizes_and_degrees():
-    with pytest.raises(MatchError, match=r"sizes: source 6 states / 9 edges, target 6 / 5; .*out-degrees: source \[0, 1, 2, 2, 2, 2\]"):
+    with pytest.raises(
+        MatchError,
+        match=r"sizes: source 6 states / 9 edges, target 6 / 5; .*out-degrees: source \[0, 1, 2, 2, 2, 2\]",
+    ):
         match(load_rm("NChain-5"), load_rm("SparseHopper"))
 
 
@@ -129,7 +135,7 @@ def permuted(rm, seed):
     rng = random.Random(seed)
     ids = list(rm.states)
     new_ids = rng.sample(range(100, 100 + 3 * len(ids)), len(ids))
-    rename = dict(zip(ids, new_ids))
+    rename = dict(zip(ids, new_ids, strict=True))
     props = {p: f"q{i}" for i, p in enumerate(rng.sample(list(rm.propositions), len(rm.propositions)))}
     text = rm.to_text()
     edges = [
@@ -202,7 +208,10 @@ def q_learning_nchain5(steps=600, batch=64, gamma=0.9, seed=0):
         action = torch.where(torch.rand(batch) < 0.3, torch.randint(3, (batch,)), greedy)
         out = env.step(td.set("action", action))
         nxt = out["next"]
-        target = nxt["reward"].squeeze(-1) + gamma * (~nxt["terminated"].squeeze(-1)) * q[nxt["position"], nxt["rm_state"]].max(-1).values
+        target = (
+            nxt["reward"].squeeze(-1)
+            + gamma * (~nxt["terminated"].squeeze(-1)) * q[nxt["position"], nxt["rm_state"]].max(-1).values
+        )
         q[pos, u, action] += 0.5 * (target - q[pos, u, action])
         samples.append(td.select("position", "used_steps", "rm_state").clone())
         td = env.step_mdp(out)
@@ -215,7 +224,9 @@ def test_learned_potentials_on_nchain5_match_the_exact_product_values():
     q, data = q_learning_nchain5()
     rm = load_rm("NChain-5")
     learned = potentials_from_rollout(data, lambda td: q[td["position"], td["rm_state"]].max(-1).values, rm, gamma=0.9)
-    exact = potentials_from_rollout(data, ProductValues(make_env("NChain-5", max_steps=1000), 0.9).value_of, rm, gamma=0.9)
+    exact = potentials_from_rollout(
+        data, ProductValues(make_env("NChain-5", max_steps=1000), 0.9).value_of, rm, gamma=0.9
+    )
     assert learned.unvisited == [] and exact.unvisited == []  # the terminal state (never a root sample) gets 0
     assert learned.as_dict()[5] == 0.0
     for s in range(5):
@@ -240,7 +251,9 @@ def discounted(values, gamma):
     return sum(gamma**t * v for t, v in enumerate(values))
 
 
-@pytest.mark.parametrize(("source", "target"), [("NChain-F", "SparseHopper"), ("NChain-5", "NChain-9"), ("TextSign", "SignWithTrap")])
+@pytest.mark.parametrize(
+    ("source", "target"), [("NChain-F", "SparseHopper"), ("NChain-5", "NChain-9"), ("TextSign", "SignWithTrap")]
+)
 def test_eq8_translated_sums_equal_the_source_sums_along_mapped_trajectories(source, target):
     src, tgt = load_rm(source), load_rm(target)
     gamma = 0.9
@@ -294,7 +307,11 @@ def test_translated_table_runs_in_the_target_env():
 def test_artifact_round_trip_and_errors(tmp_path):
     art = SourceArtifact.from_potentials(machine_values(load_rm("NChain-F"), 0.9), {"env": "NChain-F"})
     back = SourceArtifact.load(art.save(tmp_path / "a.json"))
-    assert back.rm == art.rm and back.potentials == pytest.approx(art.potentials) and back.provenance == {"env": "NChain-F"}
+    assert (
+        back.rm == art.rm
+        and back.potentials == pytest.approx(art.potentials)
+        and back.provenance == {"env": "NChain-F"}
+    )
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"format": "torchrl_nrt.source/1", "machine": "0\n[1]\n", "gamma": 0.9}))
     with pytest.raises(NRTError, match=r"bad\.json: missing key 'potentials'"):
@@ -338,16 +355,19 @@ def test_cli_match_json_and_failure():
 
 
 def test_cli_translate_writes_a_table(tmp_path):
-    art = SourceArtifact.from_potentials(machine_values(load_rm("NChain-F"), 0.9), {"env": "NChain-F"}).save(tmp_path / "s.json")
+    art = SourceArtifact.from_potentials(machine_values(load_rm("NChain-F"), 0.9), {"env": "NChain-F"}).save(
+        tmp_path / "s.json"
+    )
     out = tmp_path / "t.json"
-    result = nrt("translate", "--source", str(art), "--target", machine_file("SparseHalfCheetah"), "-o", str(out), "--scale", "0.5", "--shaping", "paper")
+    target = ["--target", machine_file("SparseHalfCheetah"), "-o", str(out)]
+    result = nrt("translate", "--source", str(art), *target, "--scale", "0.5", "--shaping", "paper")
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
     table = RewardTable.from_json(data)
     assert table.potentials.tolist()[5] == 0.0 and table.potentials[4].item() == pytest.approx(0.5 * 900.0)
     assert table.gamma == pytest.approx(0.9) and table.terminal_potential == "zero"
     assert data["match"]["kind"] == "homomorphic"
-    result = nrt("translate", "--source", str(art), "--target", machine_file("SparseHalfCheetah"), "-o", str(out), "--fraction", "0.2")
+    result = nrt("translate", "--source", str(art), *target, "--fraction", "0.2")
     assert result.returncode == 0, result.stderr
     table = RewardTable.from_json(json.loads(out.read_text()))
     assert table.potentials.tolist()[0] == 0.0 and table.potentials[4].item() == pytest.approx(0.2 * 1000.0)
@@ -367,13 +387,16 @@ def test_shipped_source_artifacts(name):
     assert art.provenance["env"] == name and art.provenance["greedy_return"] > 0
     assert not any(math.isnan(v) for v in art.potentials.values())
     # potentials grow toward the goal along the task's main path (Eq. 5: φ grows with V)
-    path = {"NChain-5": [0, 1, 2], "NChain-F": [0, 1, 2, 3, 4, 5], "TextSign": [0, 1, 2], "SignWithTrap": [0, 1, 2]}[name]
+    path = {
+        "NChain-5": [0, 1, 2], "NChain-F": [0, 1, 2, 3, 4, 5], "TextSign": [0, 1, 2], "SignWithTrap": [0, 1, 2]
+    }[name]
     values = [art.potentials[s] for s in path]
     assert values == sorted(values)
 
 
 @pytest.mark.parametrize(
-    "target", ["NChain-9", "SparseHalfCheetah", "SparseHopper", "SparseCheetahDMC", "MiniworldSign", "MiniworldSignWithTrap"]
+    "target",
+    ["NChain-9", "SparseHalfCheetah", "SparseHopper", "SparseCheetahDMC", "MiniworldSign", "MiniworldSignWithTrap"],
 )
 def test_paired_sources_match_every_target_state(target):
     """The paper's pairs: the paired source's machine matches the target's exactly, no state left unmapped."""
@@ -383,7 +406,9 @@ def test_paired_sources_match_every_target_state(target):
 
 
 def test_paired_source_of_an_unpaired_target():
-    with pytest.raises(NRTError, match=r"no source task is paired with 'TextSign'; paired targets: \['MiniworldSign', "):
+    with pytest.raises(
+        NRTError, match=r"no source task is paired with 'TextSign'; paired targets: \['MiniworldSign', "
+    ):
         paired_source("TextSign")
 
 
@@ -411,7 +436,11 @@ def subdivided(rm, seed):
     i = rng.choice(candidates)
     e = rm.edges[i]
     w = max(rm.states) + 1
-    edges = list(rm.edges[:i]) + [Edge(e.source, w, e.formula, e.reward), Edge(w, e.target, e.formula, e.reward)] + list(rm.edges[i + 1 :])
+    edges = (
+        list(rm.edges[:i])
+        + [Edge(e.source, w, e.formula, e.reward), Edge(w, e.target, e.formula, e.reward)]
+        + list(rm.edges[i + 1 :])
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return RewardMachine(rm.initial_state, rm.terminal_states, edges)
@@ -433,7 +462,9 @@ def test_random_machines_embed_homomorphically_into_a_longer_copy(rm, seed):
 
 
 # ---------------------------------------------------------------- progress shaping (the default)
-@pytest.mark.parametrize(("source", "target"), [("NChain-F", "SparseHalfCheetah"), ("NChain-5", "NChain-9"), ("TextSign", "SignWithTrap")])
+@pytest.mark.parametrize(
+    ("source", "target"), [("NChain-F", "SparseHalfCheetah"), ("NChain-5", "NChain-9"), ("TextSign", "SignWithTrap")]
+)
 def test_progress_potentials_start_at_zero_keep_the_order_and_span_the_fraction(source, target):
     src, tgt = load_rm(source), load_rm(target)
     pots = machine_values(src, 0.9)
@@ -441,8 +472,8 @@ def test_progress_potentials_start_at_zero_keep_the_order_and_span_the_fraction(
     paper = translate(pots, found, tgt, gamma=0.9, shaping="paper")
     table = translate(pots, found, tgt, fraction=0.25, agent_gamma=0.99, shaping="progress")
     kinds = state_kinds(tgt)
-    phi = dict(zip(tgt.states, table.potentials.tolist()))
-    raw = dict(zip(tgt.states, paper.potentials.tolist()))
+    phi = dict(zip(tgt.states, table.potentials.tolist(), strict=True))
+    raw = dict(zip(tgt.states, paper.potentials.tolist(), strict=True))
     inner = [s for s in tgt.states if kinds[s] in ("initial", "inner") and found.state_map.get(s) is not None]
     acyclic = nx.is_directed_acyclic_graph(transition_graph(tgt))
     assert table.gamma == (1.0 if acyclic else 0.99) and table.terminal_potential == "keep"
@@ -507,7 +538,9 @@ def test_progress_shaping_with_a_zero_terminal_potential_takes_the_progress_back
     assert bool(compiled.terminal[u])
     assert totals["zero"] == pytest.approx(0.0, abs=1e-3)  # progress paid on the way, all taken back at the goal
     assert totals["keep"] == pytest.approx(500.0, abs=1e-3)  # fraction 0.5 x 1000 kept
-    with pytest.raises(RewardTableError, match=r"terminal_potential must be one of \('zero', 'keep'\) or None, got 'drop'"):
+    with pytest.raises(
+        RewardTableError, match=r"terminal_potential must be one of \('zero', 'keep'\) or None, got 'drop'"
+    ):
         translate(pots, found, tgt, terminal_potential="drop")
 
 
@@ -543,7 +576,9 @@ def test_a_step_into_the_trap_pays_the_failure_penalty(failure):
 def test_translate_rejects_bad_options():
     src, tgt = load_rm("NChain-F"), load_rm("SparseHopper")
     pots, found = machine_values(src, 0.9), match(src, tgt)
-    with pytest.raises(RewardTableError, match=r"shaping must be one of \('auto', 'progress', 'paper'\), got 'potential'"):
+    with pytest.raises(
+        RewardTableError, match=r"shaping must be one of \('auto', 'progress', 'paper'\), got 'potential'"
+    ):
         translate(pots, found, tgt, shaping="potential")
     with pytest.raises(RewardTableError, match=r"shaping='paper' needs gamma"):
         translate(pots.as_dict(), found, tgt, shaping="paper")  # a plain mapping carries no γ
@@ -565,7 +600,9 @@ def test_terminal_potential_is_checked_and_round_trips_through_json():
 def test_progress_shaping_on_a_machine_with_cycles_uses_the_agents_gamma_so_round_trips_do_not_pay():
     src, tgt = load_rm("NChain-5"), load_rm("NChain-9")
     pots, found = machine_values(src, 0.9), match(src, tgt)
-    with pytest.raises(RewardTableError, match=r"the target machine has cycles between distinct states.*pass agent_gamma"):
+    with pytest.raises(
+        RewardTableError, match=r"the target machine has cycles between distinct states.*pass agent_gamma"
+    ):
         translate(pots, found, tgt, shaping="progress")
     gamma = 0.99
     table = translate(pots, found, tgt, agent_gamma=gamma, shaping="progress")
@@ -577,8 +614,11 @@ def test_progress_shaping_on_a_machine_with_cycles_uses_the_agents_gamma_so_roun
         if (b, a) not in transition_graph(tgt).edges:
             continue
         ia, ib = tgt.state_index(a), tgt.state_index(b)
-        def trip(t):
-            return float(t.gamma * t.potentials[ib] - t.potentials[ia]) + gamma * float(t.gamma * t.potentials[ia] - t.potentials[ib])
+        def trip(t, ia=ia, ib=ib):
+            return (
+                float(t.gamma * t.potentials[ib] - t.potentials[ia])
+                + gamma * float(t.gamma * t.potentials[ia] - t.potentials[ib])
+            )
         assert trip(table) <= 1e-6 and phi[ia] >= 0
         checked += 1
         if phi[ib] > phi[ia]:
@@ -587,7 +627,11 @@ def test_progress_shaping_on_a_machine_with_cycles_uses_the_agents_gamma_so_roun
 
 
 def test_auto_shaping_is_progress_on_acyclic_machines_and_the_papers_on_cyclic_ones():
-    chain = translate(machine_values(load_rm("NChain-F"), 0.9), match(load_rm("NChain-F"), load_rm("SparseHopper")), load_rm("SparseHopper"))
+    chain = translate(
+        machine_values(load_rm("NChain-F"), 0.9),
+        match(load_rm("NChain-F"), load_rm("SparseHopper")),
+        load_rm("SparseHopper"),
+    )
     assert chain.gamma == 1.0 and chain.terminal_potential == "keep"
     src, tgt = load_rm("NChain-5"), load_rm("NChain-9")
     pots = machine_values(src, 0.9)
@@ -618,7 +662,7 @@ def test_every_target_checkpoint_pays_under_progress_shaping(n, m):
     values = table.potentials.tolist()
     inner = values[:n]
     assert inner[0] == 0.0
-    assert all(b > a for a, b in zip(inner, inner[1:])), values  # strictly rising along the chain
+    assert all(b > a for a, b in zip(inner, inner[1:], strict=False)), values  # strictly rising along the chain
     assert values[n] == pytest.approx(max(inner))  # the accepting state keeps the top potential
     # the mapped inner states keep their progress-shaping values: offset to the start, span 0.5 x 1000
     mapped = {u: s for u, s in found.state_map.items() if s is not None and u < n}
@@ -633,7 +677,8 @@ def test_every_target_checkpoint_pays_under_progress_shaping(n, m):
 
 
 def _chain_with_extras(rng: random.Random, length: int, props: str, trap: bool) -> RewardMachine:
-    """A chain to an accepting state, a few random forward edges, and (``trap``) a failing terminal reachable from every inner state."""
+    """A chain to an accepting state, a few random forward edges, and (``trap``) a failing terminal reachable from every
+    inner state."""
     lines = ["0", f"[{length}, {length + 1}]" if trap else f"[{length}]"]
     for i in range(length):
         lines.append(f"({i}, {i + 1}, '{props[i]}', ConstantRewardFunction({1000 if i == length - 1 else 0}))")
@@ -675,4 +720,6 @@ def test_approximate_match_leaves_the_trap_out_when_the_target_has_none():
     found = approximate_match(load_rm("SignWithTrap"), load_rm("SparseHopper"))
     assert 4 not in found.state_map.values()  # SignWithTrap's trap
     assert found.state_map[5] == 3  # accepting to accepting
-    assert "target edge 0 -> 1: kept as source edge 0 -> 1" in found.explain(load_rm("SignWithTrap"), load_rm("SparseHopper"))
+    assert "target edge 0 -> 1: kept as source edge 0 -> 1" in found.explain(
+        load_rm("SignWithTrap"), load_rm("SparseHopper")
+    )

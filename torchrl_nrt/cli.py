@@ -1,4 +1,4 @@
-"""The ``nrt`` command: check and draw reward-machine files.
+r"""The ``nrt`` command: check and draw reward-machine files.
 
 Usage::
 
@@ -25,7 +25,7 @@ for a refused file.
 Examples:
     >>> import contextlib, io, json, tempfile, pathlib
     >>> path = pathlib.Path(tempfile.mkdtemp()) / "m.rm"
-    >>> _ = path.write_text("0\\n[1]\\n(0, 1, 'a', ConstantRewardFunction(1))\\n")
+    >>> _ = path.write_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(1))\n")
     >>> out = io.StringIO()
     >>> with contextlib.redirect_stdout(out):
     ...     code = main(["check", str(path), "--json"])
@@ -96,18 +96,25 @@ def build_parser() -> argparse.ArgumentParser:
         "--shaping", choices=("auto", "progress", "paper"), default="auto",
         help="auto (default: progress on machines without cycles, else paper), progress milestones, or Eq. 7 as printed"
     )
-    trans.add_argument("--gamma", type=float, default=None, help="shaping discount (default: 1 for progress, the source's for paper)")
+    trans.add_argument(
+        "--gamma", type=float, default=None, help="shaping discount (default: 1 for progress, the source's for paper)"
+    )
     trans.add_argument("--scale", type=float, default=1.0, help="factor on the translated potentials")
-    trans.add_argument("--fraction", type=float, default=0.5, help="progress: the potentials' span as a share of the task reward")
+    trans.add_argument(
+        "--fraction", type=float, default=0.5, help="progress: the potentials' span as a share of the task reward"
+    )
     trans.add_argument(
         "--failure", type=float, default=0.1,
         help="progress: the failure penalty as a share of the task reward (a fall, a step into a trap; 0: none)"
     )
     trans.add_argument(
         "--terminal-potential", choices=TERMINAL_POTENTIALS, default=None,
-        help="keep: an episode's end keeps φ(u'); zero: φ = 0 on termination (Eq. 7); default: keep for progress, zero for paper"
+        help="keep: an episode's end keeps φ(u'); zero: φ = 0 on termination (Eq. 7); "
+        "default: keep for progress, zero for paper"
     )
-    trans.add_argument("--agent-gamma", type=float, default=None, help="progress: the learner's discount (γ_R on machines with cycles)")
+    trans.add_argument(
+        "--agent-gamma", type=float, default=None, help="progress: the learner's discount (γ_R on machines with cycles)"
+    )
     trans.add_argument("--approximate", action="store_true", help="fall back to an approximate map")
     _generate_args(sub.add_parser("generate", help="generate a machine and its labeler with a language model"))
     return parser
@@ -217,7 +224,11 @@ def _match(args: argparse.Namespace) -> int:
     source, target = _read(args.source), _read(args.target)
     found = match(source, target, approximate=args.approximate)
     if args.json:
-        print(json.dumps({**found.to_json(), "explanation": found.explain(source, target)} if args.explain else found.to_json()))
+        print(
+            json.dumps(
+                {**found.to_json(), "explanation": found.explain(source, target)} if args.explain else found.to_json()
+            )
+        )
         return 0
     print(f"kind:  {found.kind} (score {found.score})")
     for t, s in found.state_map.items():

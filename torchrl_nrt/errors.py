@@ -115,7 +115,7 @@ def require_entry(tensordict: TensorDictBase, key: NestedKey, owner: str, hint: 
         Traceback (most recent call last):
         ...
         torchrl_nrt.errors.MissingEntryError: MyTransform needs the entry 'b', which is missing; present: ['a']; write it first
-    """
+    """  # noqa: E501
     value = tensordict.get(key, None)
     if value is None:
         keys = sorted(str(k) for k in tensordict.keys(include_nested=True, leaves_only=True))

@@ -2,9 +2,9 @@
 
 :class:`ScriptedLabelEnv` is a real TorchRL ``EnvBase``: at its ``t``-th step (counted over the env's
 life, across resets) it emits ``observation = labels[t]`` as floats and ends the episodes that
-``terminated[t]`` marks. Reset observations hold no proposition. A :class:`~torchrl_nrt.transforms.LabelingTransform` with
-:func:`scripted_conditions` reads the labels back, so RM traces can be compared with a reference
-stepper label for label.
+``terminated[t]`` marks. Reset observations hold no proposition. A
+:class:`~torchrl_nrt.transforms.LabelingTransform` with :func:`scripted_conditions` reads the labels
+back, so RM traces can be compared with a reference stepper label for label.
 
 Examples:
     >>> import torch
@@ -63,7 +63,9 @@ class ScriptedLabelEnv(EnvBase):
         self.action_spec = Categorical(2, shape=self.batch_size)
         self.reward_spec = Unbounded((*self.batch_size, 1), dtype=torch.float32)
         flag = Categorical(2, (*self.batch_size, 1), dtype=torch.bool)
-        self.full_done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=self.batch_size)
+        self.full_done_spec = Composite(
+            done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=self.batch_size
+        )
 
     def _obs(self, t: int) -> TensorDict:
         row = self.labels[t % len(self.labels)]

@@ -99,16 +99,18 @@ def checkpoint_conditions(checkpoints: Sequence[float], goal: float) -> dict[str
         NRTError: unless the checkpoints (at least one) increase and all lie before the goal.
     """
     points = [float(x) for x in checkpoints]
-    if not points or any(b <= a for a, b in zip(points, points[1:])) or points[-1] >= goal:
+    if not points or any(b <= a for a, b in zip(points, points[1:], strict=False)) or points[-1] >= goal:
         raise NRTError(
-            f"the checkpoint machine needs increasing checkpoints before the goal, got checkpoints={tuple(checkpoints)!r}, "
-            f"goal={goal!r}"
+            "the checkpoint machine needs increasing checkpoints before the goal, "
+            f"got checkpoints={tuple(checkpoints)!r}, goal={goal!r}"
         )
     names = checkpoint_propositions(len(points))
     return {p: {"key": "x_position", "op": ">", "value": x} for p, x in zip(names, [*points, goal], strict=True)}
 
 
-def checkpoint_machine(name: str, checkpoints: Sequence[float] | None = None, goal_reward: float = 1000.0) -> RewardMachine:
+def checkpoint_machine(
+    name: str, checkpoints: Sequence[float] | None = None, goal_reward: float = 1000.0
+) -> RewardMachine:
     """The machine of sparse task ``name`` with ``checkpoints`` (``None``: the task's defaults).
 
     A chain: state ``i`` moves to ``i + 1`` when ``x`` passes checkpoint ``i + 1`` (control cost on
@@ -138,7 +140,9 @@ def checkpoint_machine(name: str, checkpoints: Sequence[float] | None = None, go
     return RewardMachine.from_text("\n".join(lines), source=f"{name} with {n} checkpoints", strict=True)
 
 
-def _machine_for(name: str, *, checkpoints: Sequence[float] | None = None, goal_reward: float = 1000.0, **_: Any) -> RewardMachine:
+def _machine_for(
+    name: str, *, checkpoints: Sequence[float] | None = None, goal_reward: float = 1000.0, **_: Any
+) -> RewardMachine:
     return checkpoint_machine(name, checkpoints, goal_reward)
 
 
@@ -150,13 +154,17 @@ def _info_reader() -> default_info_dict_reader:
     return default_info_dict_reader(list(INFO_KEYS), spec=[Unbounded((), dtype=d) for d in INFO_KEYS.values()])
 
 
-def _gym_env(env_id: str, max_steps: int, device: Any, num_envs: int = 1, make_kwargs: dict[str, Any] | None = None) -> EnvBase:
+def _gym_env(
+    env_id: str, max_steps: int, device: Any, num_envs: int = 1, make_kwargs: dict[str, Any] | None = None
+) -> EnvBase:
     if num_envs == 1:
         env = GymEnv(env_id, device=device, max_episode_steps=max_steps, **(make_kwargs or {}))
         env.set_info_dict_reader(_info_reader())
         return env
     # the copies in this process; TorchRL resets each finished copy on its own
-    return GymCopies(env_id, num_envs, max_episode_steps=max_steps, info_keys=INFO_KEYS, make_kwargs=make_kwargs, device=device)
+    return GymCopies(
+        env_id, num_envs, max_episode_steps=max_steps, info_keys=INFO_KEYS, make_kwargs=make_kwargs, device=device
+    )
 
 
 class _CheetahWithPosition(DMControlEnv):

@@ -55,7 +55,9 @@ class _ChainBase(EnvBase):
 
     def __init__(self, n: int, max_steps: int, batch_size: Sequence[int], device: Any, seed: int | None) -> None:
         if n < 2 or max_steps < 1:
-            raise NRTError(f"{type(self).__name__} needs n >= 2 and max_steps >= 1, got n={n!r}, max_steps={max_steps!r}")
+            raise NRTError(
+                f"{type(self).__name__} needs n >= 2 and max_steps >= 1, got n={n!r}, max_steps={max_steps!r}"
+            )
         super().__init__(batch_size=torch.Size(batch_size), device=device)
         self.n = n
         self.max_steps = max_steps
@@ -145,7 +147,13 @@ class NChainEnv(_ChainBase):
     num_actions = 3
 
     def __init__(
-        self, n: int = 5, *, max_steps: int = 50, batch_size: Sequence[int] = (), device: Any = None, seed: int | None = None
+        self,
+        n: int = 5,
+        *,
+        max_steps: int = 50,
+        batch_size: Sequence[int] = (),
+        device: Any = None,
+        seed: int | None = None,
     ) -> None:
         if n < 5 or (n - 1) % 4:
             raise NRTError(f"NChain needs n = 4k + 1 >= 5 (five evenly spaced checkpoints), got n={n!r}")
@@ -217,7 +225,9 @@ class NChainFEnv(_ChainBase):
         position, used = tensordict["position"], tensordict["used_steps"] + 1
         position = self._move(position, tensordict["action"])
         success = position >= self.checkpoints["F"]
-        reward = torch.where(success, self.goal_reward * (self.max_steps - used).to(torch.float32) / self.max_steps, 0.0)
+        reward = torch.where(
+            success, self.goal_reward * (self.max_steps - used).to(torch.float32) / self.max_steps, 0.0
+        )
         return self._finish(position, used, success, reward)
 
 

@@ -110,7 +110,9 @@ class SignEnv(EnvBase):
         out = {k: (int(layout[k][0]), int(layout[k][1])) for k in needed}
         bad = {k: v for k, v in out.items() if not all(0 <= c < self.size for c in v)}
         if bad or len(set(out.values())) != len(out):
-            raise NRTError(f"SignEnv layout cells must be distinct and inside the {self.size}x{self.size} grid, got {out!r}")
+            raise NRTError(
+                f"SignEnv layout cells must be distinct and inside the {self.size}x{self.size} grid, got {out!r}"
+            )
         return out
 
     def _make_specs(self) -> None:
@@ -148,7 +150,9 @@ class SignEnv(EnvBase):
         objects = remaining[..., :, None, None] * self._object_planes
         trap = self._trap_plane.expand(*batch, 1, self.size, self.size)
         planes = torch.cat([agent.view(*batch, 1, self.size, self.size), objects, trap], dim=-3)
-        out = {"observation": planes, "position": position, "progress": progress, "used_steps": used, "on_trap": on_trap}
+        out = {
+            "observation": planes, "position": position, "progress": progress, "used_steps": used, "on_trap": on_trap
+        }
         out.update({f"on_{name}": on[..., k] for k, name in enumerate(OBJECTS)})
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 

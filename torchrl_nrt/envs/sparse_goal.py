@@ -12,7 +12,8 @@ Examples:
     ...                   "reward": torch.ones(2, 1), "terminated": torch.zeros(2, 1, dtype=torch.bool),
     ...                   "done": torch.zeros(2, 1, dtype=torch.bool)}, batch_size=[2])
     >>> out = t._step(None, nxt)
-    >>> out["reward"].squeeze(-1).tolist(), out["terminated"].squeeze(-1).tolist(), out["dense_reward"].squeeze(-1).tolist()
+    >>> (out["reward"].squeeze(-1).tolist(), out["terminated"].squeeze(-1).tolist(),
+    ...  out["dense_reward"].squeeze(-1).tolist())
     ([0.0, 1000.0], [False, True], [1.0, 1.0])
 """
 
@@ -75,7 +76,9 @@ class SparseGoalReward(Transform):
         reached = require_entry(next_tensordict, self.position_key, name).reshape(reward.shape) > self.goal
         sparse = reached.to(reward.dtype) * self.goal_reward
         if self.control_key is not None:
-            sparse = sparse + require_entry(next_tensordict, self.control_key, name).reshape(reward.shape).to(reward.dtype)
+            sparse = sparse + (
+                require_entry(next_tensordict, self.control_key, name).reshape(reward.shape).to(reward.dtype)
+            )
         if self.dense_key is not None:
             next_tensordict.set(self.dense_key, reward)
         next_tensordict.set(self.reward_key, sparse)

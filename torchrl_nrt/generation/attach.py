@@ -1,4 +1,4 @@
-"""Putting a generated machine on an env, in place of the shipped one.
+r"""Putting a generated machine on an env, in place of the shipped one.
 
 :func:`attach_machine` appends the labeler and the RM state transform (what
 :func:`~torchrl_nrt.envs.make_env` appends for a shipped machine) to any env;
@@ -10,7 +10,7 @@ of a generation folder::
 Examples:
     >>> from torchrl.testing.mocking_classes import CountingEnv
     >>> from torchrl_nrt import RewardMachine
-    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'two', RewardControl())\\n(1, 2, 'four', RewardControl())")
+    >>> rm = RewardMachine.from_text("0\n[2]\n(0, 1, 'two', RewardControl())\n(1, 2, 'four', RewardControl())")
     >>> conditions = {"two": {"key": "observation", "op": ">=", "value": 2, "index": 0},
     ...               "four": {"key": "observation", "op": ">=", "value": 4, "index": 0}}
     >>> env = attach_machine(CountingEnv(max_steps=10), rm, conditions)

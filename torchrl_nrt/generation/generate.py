@@ -1,4 +1,4 @@
-"""The three-step conversation that generates a reward machine and its labeler (paper A.2.1, A.3).
+r"""The three-step conversation that generates a reward machine and its labeler (paper A.2.1, A.3).
 
 :func:`generate` asks the questions of :data:`~torchrl_nrt.generation.prompts.STEPS` in turn:
 (i) the propositions, (ii) the event function as a declarative labeler spec, (iii) the machine.
@@ -19,7 +19,7 @@ Examples:
     (('a', 'c', 'e', 'f', 'g'), (5,))
     >>> result.labeler["c"]
     {'key': 'x_position', 'op': '>', 'value': 2}
-    >>> bad = "Answer:\\n```rm\\n0\\n[1]\\n(0, 1, 'c' RewardControl())\\n```"
+    >>> bad = "Answer:\n```rm\n0\n[1]\n(0, 1, 'c' RewardControl())\n```"
     >>> generate(Scripted(replies[:2] + [bad, bad]), FEW_SHOT.task, max_attempts=2)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...

@@ -1,4 +1,4 @@
-"""Reading the model's answers: untrusted text in, checked data out.
+r"""Reading the model's answers: untrusted text in, checked data out.
 
 Nothing here runs, imports or evaluates what the model wrote. JSON is read with :func:`json.loads`,
 the machine with the reward-machine parser (:meth:`~torchrl_nrt.RewardMachine.from_text`), and
@@ -9,17 +9,17 @@ Each ``parse_*`` function raises :class:`~torchrl_nrt.generation.errors.AnswerEr
 meant for the model, which is sent back to it on a retry.
 
 Examples:
-    >>> answer = 'Think: two checkpoints.\\nAnswer:\\n```json\\n{"a": "past x = 1", "b": "past x = 2"}\\n```'
+    >>> answer = 'Think: two checkpoints.\nAnswer:\n```json\n{"a": "past x = 1", "b": "past x = 2"}\n```'
     >>> parse_propositions(answer)
     {'a': 'past x = 1', 'b': 'past x = 2'}
-    >>> parse_labeler('```json\\n{"a": {"key": "x", "op": ">", "value": 1}}\\n```', ["a"], [Entry("x")])
+    >>> parse_labeler('```json\n{"a": {"key": "x", "op": ">", "value": 1}}\n```', ["a"], [Entry("x")])
     {'a': {'key': 'x', 'op': '>', 'value': 1}}
-    >>> parse_labeler("```python\\nimport os\\n```", ["a"], [Entry("x")])  # doctest: +ELLIPSIS
+    >>> parse_labeler("```python\nimport os\n```", ["a"], [Entry("x")])  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
     torchrl_nrt.generation.errors.CodeInAnswerError: the answer holds program code (a ```python block); ... never run
-    >>> text = "0\\n[1]\\n(0, 0, '!a', RewardControl())\\n(0, 1, 'a', ConstantRewardFunction(1))"
-    >>> rm = parse_machine(f"```rm\\n{text}\\n```", ["a"])
+    >>> text = "0\n[1]\n(0, 0, '!a', RewardControl())\n(0, 1, 'a', ConstantRewardFunction(1))"
+    >>> rm = parse_machine(f"```rm\n{text}\n```", ["a"])
     >>> rm.states, rm.propositions
     ((0, 1), ('a',))
 """
@@ -78,10 +78,10 @@ class Block:
 
 
 def answer_part(text: str) -> str:
-    """The text after the last ``Answer:`` (the whole text when there is none).
+    r"""The text after the last ``Answer:`` (the whole text when there is none).
 
     Examples:
-        >>> answer_part("Think: x.\\nAnswer: 42")
+        >>> answer_part("Think: x.\nAnswer: 42")
         ' 42'
     """
     found = list(_ANSWER.finditer(text))
@@ -89,20 +89,20 @@ def answer_part(text: str) -> str:
 
 
 def fenced_blocks(text: str) -> list[Block]:
-    """Every fenced block of ``text``, in order.
+    r"""Every fenced block of ``text``, in order.
 
     Examples:
-        >>> fenced_blocks("a\\n```json\\n[1]\\n```\\nb\\n```\\nx\\n```")
-        [Block(lang='json', body='[1]\\n'), Block(lang='', body='x\\n')]
+        >>> fenced_blocks("a\n```json\n[1]\n```\nb\n```\nx\n```")
+        [Block(lang='json', body='[1]\n'), Block(lang='', body='x\n')]
     """
     return [Block(m.group(1).lower(), m.group(2)) for m in _FENCE.finditer(text)]
 
 
 def code_like(text: str) -> str | None:
-    """The first line of ``text`` that reads like a program statement, or ``None``.
+    r"""The first line of ``text`` that reads like a program statement, or ``None``.
 
     Examples:
-        >>> code_like("(0, 1, 'a', RewardControl())"), code_like("x = 1\\nimport os")
+        >>> code_like("(0, 1, 'a', RewardControl())"), code_like("x = 1\nimport os")
         (None, 'import os')
     """
     for pattern in (_CODE_LINE, _CODE_CALL):

@@ -1,4 +1,4 @@
-"""Counterfactual experiences for reward machines (CRM, Toro Icarte et al., JAIR 2022) in a TorchRL replay buffer.
+r"""Counterfactual experiences for reward machines (CRM, Toro Icarte et al., JAIR 2022) in a TorchRL replay buffer.
 
 A stored transition ``(s, u, a, s', L(s'))`` is also what the agent would have seen had the machine
 been in another state ``v``: ``(s, v, a, r(v, v'), s', v')`` with ``v' = δ(v, L(s'))``. An
@@ -28,7 +28,8 @@ Examples:
     >>> from tensordict import TensorDict
     >>> from torchrl.data import LazyTensorStorage
     >>> from torchrl_nrt import RewardMachine
-    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'a', ConstantRewardFunction(0))\\n(1, 2, 'b', ConstantRewardFunction(1))")
+    >>> rm = RewardMachine.from_text("0\n[2]\n(0, 1, 'a', ConstantRewardFunction(0))\n"
+    ...                              "(1, 2, 'b', ConstantRewardFunction(1))")
     >>> rb = CounterfactualReplayBuffer(rm, storage=LazyTensorStorage(10), batch_size=1)
     >>> step = TensorDict({"rm_state": torch.tensor([0]), "next": {
     ...     "rm_state": torch.tensor([0]), "rm_labels": torch.tensor([[False, True]]),
@@ -36,7 +37,8 @@ Examples:
     ...     "reward": torch.tensor([[0.0]])}}, batch_size=[1])
     >>> _ = rb.extend(step)
     >>> batch = rb.sample()   # the stored row from u = 0 and its counterfactual from u = 1
-    >>> batch["rm_state"].tolist(), batch["next", "rm_state"].tolist(), batch["next", "shaped_reward"].squeeze(-1).tolist()
+    >>> (batch["rm_state"].tolist(), batch["next", "rm_state"].tolist(),
+    ...  batch["next", "shaped_reward"].squeeze(-1).tolist())
     ([0, 1], [0, 2], [0.0, 1.0])
     >>> batch["next", "terminated"].squeeze(-1).tolist()
     [False, True]
@@ -72,10 +74,11 @@ __all__ = ["CounterfactualReplayBuffer", "counterfactual_states"]
 
 
 def counterfactual_states(rm: RewardMachine, which: Literal["non_terminal", "reachable"] = "non_terminal") -> list[int]:
-    """State indices a stored step is replayed from: every non-terminal state, or those reachable from the initial one.
+    r"""State indices a stored step is replayed from: every non-terminal state, or those reachable from the initial one.
 
     Examples:
-        >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 2, 'a', ConstantRewardFunction(1))\\n(1, 2, 'b', ConstantRewardFunction(1))")
+        >>> rm = RewardMachine.from_text("0\n[2]\n(0, 2, 'a', ConstantRewardFunction(1))\n"
+        ...                              "(1, 2, 'b', ConstantRewardFunction(1))")
         >>> counterfactual_states(rm), counterfactual_states(rm, "reachable")
         ([0, 1], [0])
     """
@@ -193,12 +196,15 @@ class CounterfactualReplayBuffer(TensorDictReplayBuffer):
         k = self.num_counterfactuals
         rows = data.batch_size[0]
         device = require_entry(data, self.tracker.state_key, type(self).__name__).device
-        out = data[torch.arange(rows, device=device).repeat_interleave(k)]  # one gather per entry: row i repeated K times
+        # one gather per entry: row i repeated K times
+        out = data[torch.arange(rows, device=device).repeat_interleave(k)]
         u = self.states.to(device).repeat(rows)
         out.set(self.tracker.state_key, u)
         nxt = out.get("next")
         owner = type(self).__name__
-        labels = require_entry(nxt, self.tracker.labels_key, owner, "; store them (RewardMachineStack(write_labels=True))")
+        labels = require_entry(
+            nxt, self.tracker.labels_key, owner, "; store them (RewardMachineStack(write_labels=True))"
+        )
         env_terminated = require_entry(
             nxt, self.env_terminated_key, owner, "; store it (RewardMachineStack(write_env_terminated=True))"
         )

@@ -1,4 +1,4 @@
-"""A reward machine compiled to tensors: batched stepping as a few tensor ops.
+r"""A reward machine compiled to tensors: batched stepping as a few tensor ops.
 
 Transitions are numbered: edge ``e`` (in text order) is transition ``e``, and "no edge fired in
 state index ``i``" (stay, reward 0) is transition ``num_edges + i``. A step maps ``(u, labels)`` to a
@@ -20,7 +20,8 @@ Two representations, picked by the number of propositions ``P``:
 Examples:
     >>> import torch
     >>> from torchrl_nrt import RewardMachine
-    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'a', ConstantRewardFunction(0))\\n(1, 2, 'b', ConstantRewardFunction(1))")
+    >>> rm = RewardMachine.from_text("0\n[2]\n(0, 1, 'a', ConstantRewardFunction(0))\n"
+    ...                              "(1, 2, 'b', ConstantRewardFunction(1))")
     >>> compiled = rm.compile()
     >>> u = torch.tensor([0, 0, 1])
     >>> labels = torch.tensor([[True, False], [False, False], [False, True]])

@@ -1,8 +1,8 @@
-"""Reward machines as networkx graphs, and pictures of them (matplotlib).
+r"""Reward machines as networkx graphs, and pictures of them (matplotlib).
 
 Examples:
     >>> from torchrl_nrt import RewardMachine
-    >>> rm = RewardMachine.from_text("0\\n[1]\\n(0, 0, '!a', RewardControl())\\n(0, 1, 'a', ConstantRewardFunction(1000))")
+    >>> rm = RewardMachine.from_text("0\n[1]\n(0, 0, '!a', RewardControl())\n(0, 1, 'a', ConstantRewardFunction(1000))")
     >>> g = to_networkx(rm)
     >>> sorted(g.nodes(data="terminal"))
     [(0, False), (1, True)]
@@ -151,8 +151,12 @@ def _draw_on(ax: object, rm: RewardMachine, title: str, dpi: int) -> dict[int, o
     """Draws ``rm`` on ``ax``; returns the node positions (data coordinates)."""
     simple, pos, columns = _layout(rm)
     _set_limits(ax, pos, columns)
-    colors = ["#b7e4a7" if s == rm.initial_state else "#f7c6c6" if s in rm.terminal_states else "#dde6f5" for s in simple]
-    nx.draw_networkx_nodes(simple, pos, ax=ax, node_size=_NODE_SIZE, node_color=colors, edgecolors="black", linewidths=1.5)
+    colors = [
+        "#b7e4a7" if s == rm.initial_state else "#f7c6c6" if s in rm.terminal_states else "#dde6f5" for s in simple
+    ]
+    nx.draw_networkx_nodes(
+        simple, pos, ax=ax, node_size=_NODE_SIZE, node_color=colors, edgecolors="black", linewidths=1.5
+    )
     terminal = [s for s in simple if s in rm.terminal_states]
     nx.draw_networkx_nodes(
         simple, pos, nodelist=terminal, ax=ax, node_size=1900, node_color="none", edgecolors="black", linewidths=1.2
@@ -183,7 +187,9 @@ def _draw_on(ax: object, rm: RewardMachine, title: str, dpi: int) -> dict[int, o
         _self_loop(ax, pos[u], radius, labels[(u, u)], box)
     x0, y0 = ax.transData.transform(pos[rm.initial_state])
     start = {"xycoords": "figure pixels", "textcoords": "figure pixels"}
-    ax.annotate("", xy=(x0 - radius, y0), xytext=(x0 - 3.2 * radius, y0), arrowprops={"arrowstyle": "-|>", "lw": 1.5}, **start)
+    ax.annotate(
+        "", xy=(x0 - radius, y0), xytext=(x0 - 3.2 * radius, y0), arrowprops={"arrowstyle": "-|>", "lw": 1.5}, **start
+    )
     ax.annotate("start", (x0 - 3.3 * radius, y0), ha="right", va="center", fontsize=9, **start)
     ax.set_title(title, fontsize=11)
     ax.axis("off")

@@ -1,4 +1,4 @@
-"""Lints of a reward machine: structure that parses but is likely a mistake.
+r"""Lints of a reward machine: structure that parses but is likely a mistake.
 
 :func:`lint` returns :class:`Finding` objects, each naming the state, proposition and text line at
 fault (``nrt check`` prints them; ``--strict`` makes them errors):
@@ -16,7 +16,7 @@ The graph questions are answered by networkx on :meth:`RewardMachine.to_networkx
 
 Examples:
     >>> from torchrl_nrt import RewardMachine
-    >>> text = "\\n".join(["0", "[2, 4]", "(0, 0, '!a', ConstantRewardFunction(0))",
+    >>> text = "\n".join(["0", "[2, 4]", "(0, 0, '!a', ConstantRewardFunction(0))",
     ...     "(0, 1, 'a', ConstantRewardFunction(0))", "(1, 1, '!bb', ConstantRewardFunction(0))",
     ...     "(1, 2, 'b', ConstantRewardFunction(1))", "(3, 2, 'b', ConstantRewardFunction(1))"])
     >>> for finding in lint(RewardMachine.from_text(text, source="m.rm")):

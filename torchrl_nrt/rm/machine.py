@@ -209,7 +209,10 @@ class RewardMachine:
         for edge in self._edges:
             if edge.source in self._terminals:
                 raise RewardMachineSyntaxError(
-                    f"edge leaves terminal state {edge.source!r}", line=edge.line, source=self.source, text=edge.to_text()
+                    f"edge leaves terminal state {edge.source!r}",
+                    line=edge.line,
+                    source=self.source,
+                    text=edge.to_text(),
                 )
 
     def _resolve_propositions(self, declared: Sequence[str] | None) -> tuple[str, ...]:
@@ -304,14 +307,14 @@ class RewardMachine:
 
     @property
     def accepting_states(self) -> tuple[int, ...]:
-        """The terminal states the task wants reached: entered by an edge paying a positive constant reward, sorted.
+        r"""The terminal states the task wants reached: entered by an edge paying a positive constant reward, sorted.
 
         The other terminal states fail (a trap paying a negative reward, or nothing). Recipes score an
         episode a success when it ends in one of these; matching keeps them apart from the failing ones.
 
         Examples:
             >>> rm = RewardMachine.from_text(
-            ...     "0\\n[1, 2]\\n(0, 1, 'a', ConstantRewardFunction(1))\\n(0, 2, 'b', ConstantRewardFunction(-10))"
+            ...     "0\n[1, 2]\n(0, 1, 'a', ConstantRewardFunction(1))\n(0, 2, 'b', ConstantRewardFunction(-10))"
             ... )
             >>> rm.accepting_states, rm.terminal_states
             ((1,), (1, 2))
@@ -401,7 +404,7 @@ class RewardMachine:
         """``(next state indices, transition ids)`` for state indices ``u`` (any shape) and bool labels ``[*u.shape, P]``.
 
         Runs on the device of ``labels``; no Python loop over the batch.
-        """
+        """  # noqa: E501
         return self.compile(labels.device).step(u, labels)
 
     def next_state(self, u: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

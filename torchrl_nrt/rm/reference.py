@@ -1,4 +1,4 @@
-"""A straightforward per-environment stepper, the way classic reward-machine libraries step.
+r"""A straightforward per-environment stepper, the way classic reward-machine libraries step.
 
 It walks the edges of the current state in order with dict lookups and a cached formula
 evaluation per ``(state, true propositions)``. It is the reference the compiled tensors are tested
@@ -6,7 +6,7 @@ and benchmarked against; use :meth:`RewardMachine.step` for real work.
 
 Examples:
     >>> from torchrl_nrt import RewardMachine
-    >>> rm = RewardMachine.from_text("0\\n[1]\\n(0, 1, 'a&!b', ConstantRewardFunction(1))")
+    >>> rm = RewardMachine.from_text("0\n[1]\n(0, 1, 'a&!b', ConstantRewardFunction(1))")
     >>> ReferenceStepper(rm).step(0, frozenset({"a"}))
     (1, 0)
     >>> ReferenceStepper(rm).step(0, frozenset({"a", "b"}))

@@ -1,4 +1,4 @@
-"""Edge-reward tables: what a reward machine pays on each transition.
+r"""Edge-reward tables: what a reward machine pays on each transition.
 
 A table holds, per transition id (edges in text order, then one "stay" per state index):
 
@@ -24,7 +24,8 @@ Constant machine rewards, potential shaping and translated tables are all tables
 Examples:
     >>> import torch
     >>> from torchrl_nrt import RewardMachine
-    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'a', ConstantRewardFunction(0))\\n(1, 2, 'b', ConstantRewardFunction(1))")
+    >>> rm = RewardMachine.from_text("0\n[2]\n(0, 1, 'a', ConstantRewardFunction(0))\n"
+    ...                              "(1, 2, 'b', ConstantRewardFunction(1))")
     >>> table = RewardTable.potential_shaping(rm, {0: 1.0, 1: 2.0, 2: 0.0}, gamma=0.5)
     >>> u, u_next, t = torch.tensor([0, 1]), torch.tensor([1, 2]), torch.tensor([0, 1])
     >>> table.reward(u, u_next, t, terminated=torch.tensor([False, True]))  # 0.5*2-1, 0.5*0*0-2
@@ -48,7 +49,9 @@ TABLE_FORMAT = "torchrl_nrt.table/1"
 TERMINAL_POTENTIALS = ("zero", "keep")
 
 
-def potentials_tensor(rm: RewardMachine, potentials: Mapping[int, float] | Sequence[float] | torch.Tensor) -> torch.Tensor:
+def potentials_tensor(
+    rm: RewardMachine, potentials: Mapping[int, float] | Sequence[float] | torch.Tensor
+) -> torch.Tensor:
     """A float32 ``[len(rm.states)]`` vector of potentials, indexed by state index.
 
     Args:
@@ -113,7 +116,8 @@ class RewardTable(nn.Module):
             raise RewardTableError(f"coefficients must have shape [T, 3], got {tuple(coefficients.shape)!r}")
         if shaping.shape != coefficients.shape[:1]:
             raise RewardTableError(
-                f"shaping must have shape {tuple(coefficients.shape[:1])!r} (one per transition), got {tuple(shaping.shape)!r}"
+                f"shaping must have shape {tuple(coefficients.shape[:1])!r} (one per transition), "
+                f"got {tuple(shaping.shape)!r}"
             )
         if potentials.ndim != 1:
             raise RewardTableError(f"potentials must be a vector, got shape {tuple(potentials.shape)!r}")
@@ -127,7 +131,11 @@ class RewardTable(nn.Module):
             raise RewardTableError(f"failure_penalty must be a finite number >= 0, got {failure_penalty!r}")
         if terminal is None and failure_penalty:
             raise RewardTableError("failure_penalty needs the machine's terminal states (terminal=...)")
-        terminal = torch.zeros(potentials.shape, dtype=torch.bool) if terminal is None else torch.as_tensor(terminal, dtype=torch.bool)
+        terminal = (
+            torch.zeros(potentials.shape, dtype=torch.bool)
+            if terminal is None
+            else torch.as_tensor(terminal, dtype=torch.bool)
+        )
         if terminal.shape != potentials.shape:
             raise RewardTableError(
                 f"terminal must have shape {tuple(potentials.shape)!r} (one per state), got {tuple(terminal.shape)!r}"
@@ -177,11 +185,11 @@ class RewardTable(nn.Module):
         return cls(base, torch.ones(rm.num_transitions, dtype=torch.bool), potentials_tensor(rm, potentials), gamma)
 
     def with_failure_penalty(self, rm: RewardMachine, penalty: float) -> RewardTable:
-        """This table, also paying ``−penalty`` on a step the env terminates outside ``rm``'s terminal states.
+        r"""This table, also paying ``−penalty`` on a step the env terminates outside ``rm``'s terminal states.
 
         Examples:
             >>> from torchrl_nrt import RewardMachine
-            >>> rm = RewardMachine.from_text("0\\n[1]\\n(0, 1, 'a', ConstantRewardFunction(1))")
+            >>> rm = RewardMachine.from_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(1))")
             >>> table = RewardTable.from_machine(rm).with_failure_penalty(rm, 5.0)
             >>> u, u_next, t = torch.tensor([0, 0, 0]), torch.tensor([0, 1, 0]), torch.tensor([1, 0, 1])
             >>> table.reward(u, u_next, t, terminated=torch.tensor([False, True, True]))  # stay, goal, fall
@@ -265,7 +273,7 @@ class RewardTable(nn.Module):
         return out + shaped
 
     def step_constants(self, source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """``[T, 2]``: :meth:`reward` of each transition with the env's terms at 0.
+        r"""``[T, 2]``: :meth:`reward` of each transition with the env's terms at 0.
 
         Column 0 is for a step that does not end the episode, column 1 for one that does.
         A transition fixes the state it leaves (``source[t]``) and enters (``target[t]``), so this is the
@@ -274,9 +282,11 @@ class RewardTable(nn.Module):
 
         Examples:
             >>> from torchrl_nrt import RewardMachine
-            >>> rm = RewardMachine.from_text("0\\n[1]\\n(0, 1, 'a', ConstantRewardFunction(1))")
+            >>> rm = RewardMachine.from_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(1))")
             >>> table = RewardTable.potential_shaping(rm, [0.0, 5.0], gamma=0.9, keep_machine_rewards=True)
-            >>> table.step_constants(torch.tensor([0, 0, 1]), torch.tensor([1, 0, 1])).tolist()  # edge, stay in 0, stay in 1
+            >>> table.step_constants(
+            ...     torch.tensor([0, 0, 1]), torch.tensor([1, 0, 1])
+            ... ).tolist()  # edge, stay in 0, stay in 1
             [[5.5, 1.0], [0.0, 0.0], [-0.5, -5.0]]
         """
         t = torch.arange(self.num_transitions, device=self.constant_coef.device).unsqueeze(-1).expand(-1, 2)
@@ -310,7 +320,9 @@ class RewardTable(nn.Module):
             RewardTableError: naming ``source`` and the key, on a wrong format or a missing key.
         """
         if data.get("format") != TABLE_FORMAT:
-            raise RewardTableError(f"{source}: not a reward table (format {data.get('format')!r}, expected {TABLE_FORMAT!r})")
+            raise RewardTableError(
+                f"{source}: not a reward table (format {data.get('format')!r}, expected {TABLE_FORMAT!r})"
+            )
         missing = [k for k in ("gamma", "coefficients", "shaping", "potentials") if k not in data]
         if missing:
             raise RewardTableError(f"{source}: missing key(s) {missing!r}")

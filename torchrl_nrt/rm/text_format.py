@@ -1,4 +1,4 @@
-"""Reading and writing the Toro Icarte reward-machine text format, without ``eval``.
+r"""Reading and writing the Toro Icarte reward-machine text format, without ``eval``.
 
 The format (as the paper prints it in appendix A.2.2 and A.3)::
 
@@ -11,7 +11,7 @@ The format (as the paper prints it in appendix A.2.2 and A.3)::
 States are non-negative integers.
 
 Examples:
-    >>> raw = parse_text("0\\n[1]\\n(0, 1, 'a', ConstantRewardFunction(1))\\n")
+    >>> raw = parse_text("0\n[1]\n(0, 1, 'a', ConstantRewardFunction(1))\n")
     >>> raw.initial_state, raw.terminal_states, raw.edges[0].formula, raw.edges[0].line
     (0, (1,), Formula('a'), 3)
 """

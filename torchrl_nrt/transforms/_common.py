@@ -1,4 +1,4 @@
-"""Small helpers shared by the transforms (the entry check every reader uses is :func:`torchrl_nrt.errors.require_entry`)."""
+"""Small helpers shared by the transforms (the entry check every reader uses is :func:`torchrl_nrt.errors.require_entry`)."""  # noqa: E501
 
 from __future__ import annotations
 

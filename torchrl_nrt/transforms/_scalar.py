@@ -8,8 +8,9 @@ The next state, transition and labels are those of the tensor path. The reward i
 own (:meth:`RewardTable.step_constants <torchrl_nrt.rm.RewardTable.step_constants>`, computed once
 per transition and episode end by :meth:`RewardTable.reward <torchrl_nrt.rm.RewardTable.reward>`)
 plus the env's control and forward terms added in Python floats, so the two paths agree exactly
-without those terms and to float32 rounding with them (tested on random machines and label streams). The stack uses the tensor path for every
-other batch shape and device, and when the labels come from a label function.
+without those terms and to float32 rounding with them (tested on random machines and label streams).
+The stack uses the tensor path for every other batch shape and device, and when the labels come from
+a label function.
 
 Hand-written rather than ``torch.compile``: a compiled graph's call overhead is of the size of the
 whole step here. What the path saves per step is arm (h) of ``benchmarks/bench_stack_overhead.py``
@@ -138,7 +139,9 @@ class ScalarStack:
         self.onehot = list(onehot.unbind(0)) if onehot is not None else []
         if table is not None:
             # the table's reward of each transition with the env's terms at 0, by episode end; then the terms
-            self.constants: list[list[float]] = table.step_constants(compiled.transition_source, compiled.transition_target).tolist()
+            self.constants: list[list[float]] = table.step_constants(
+                compiled.transition_source, compiled.transition_target
+            ).tolist()
             self.control: list[float] = table.control_coef.tolist()
             self.forward: list[float] = table.forward_coef.tolist()
 
@@ -168,7 +171,11 @@ class ScalarStack:
         if k.reward is not None:
             reward = require_entry(next_tensordict, k.reward, k.owner)
             going_on, ending = self.constants[t]
-            delta = ending if ending != going_on and bool(require_entry(next_tensordict, k.terminated, k.owner)) else going_on
+            delta = (
+                ending
+                if ending != going_on and bool(require_entry(next_tensordict, k.terminated, k.owner))
+                else going_on
+            )
             if k.control is not None and self.control[t]:
                 delta += self.control[t] * float(next_tensordict.get(k.control))
             if k.forward is not None and self.forward[t]:

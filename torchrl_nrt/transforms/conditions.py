@@ -13,7 +13,8 @@ JSON forms::
 Examples:
     >>> import torch
     >>> from tensordict import TensorDict
-    >>> cond = condition_from_dict({"any": [{"key": "x", "op": ">", "value": 2}, {"not": {"key": "y", "op": "<", "value": 0}}]})
+    >>> cond = condition_from_dict({"any": [{"key": "x", "op": ">", "value": 2},
+    ...                                     {"not": {"key": "y", "op": "<", "value": 0}}]})
     >>> td = TensorDict({"x": torch.tensor([3.0, 1.0, 1.0]), "y": torch.tensor([-1.0, -1.0, 5.0])}, batch_size=[3])
     >>> cond.evaluate(td)
     tensor([ True, False,  True])
@@ -69,7 +70,8 @@ def read_entry(tensordict: TensorDictBase, key: NestedKey, index: int | None) ->
         if x.shape == (*batch, 1):
             return x.squeeze(-1)
         raise LabelError(
-            f"entry {key!r} has shape {tuple(x.shape)!r}, expected {tuple(batch)!r} (or give an 'index' into its last dim)"
+            f"entry {key!r} has shape {tuple(x.shape)!r}, expected {tuple(batch)!r} "
+            "(or give an 'index' into its last dim)"
         )
     return x
 

@@ -1,4 +1,4 @@
-"""The labeling function L(s, a, s') as a TorchRL transform.
+r"""The labeling function L(s, a, s') as a TorchRL transform.
 
 Labels are computed on s' (the ``"next"`` tensordict at step, the reset output at reset) and
 written as a bool entry ``[*batch, len(propositions)]`` in proposition order.
@@ -8,7 +8,8 @@ Examples:
     >>> from torchrl.envs import TransformedEnv
     >>> from torchrl.testing.mocking_classes import CountingEnv
     >>> from torchrl_nrt import RewardMachine
-    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'two', ConstantRewardFunction(0))\\n(1, 2, 'four', ConstantRewardFunction(1))")
+    >>> rm = RewardMachine.from_text("0\n[2]\n(0, 1, 'two', ConstantRewardFunction(0))\n"
+    ...                              "(1, 2, 'four', ConstantRewardFunction(1))")
     >>> labeler = LabelingTransform(rm, {"two": {"key": "observation", "op": ">=", "value": 2, "index": 0},
     ...                                  "four": {"key": "observation", "op": ">=", "value": 4, "index": 0}})
     >>> env = TransformedEnv(CountingEnv(max_steps=10), labeler)
@@ -133,7 +134,8 @@ class LabelingTransform(Transform):
         unknown = sorted(set(conditions) - set(props))
         if unknown:
             raise UnknownPropositionError(
-                f"LabelingTransform got condition(s) for unknown proposition(s) {unknown!r}; propositions: {list(props)!r}"
+                f"LabelingTransform got condition(s) for unknown proposition(s) {unknown!r}; "
+                f"propositions: {list(props)!r}"
             )
         missing = [p for p in props if p not in conditions]
         if missing:

@@ -1,4 +1,4 @@
-"""The reward-machine reward ``δ_r(u, u')`` as a TorchRL transform (Eq. 3 and 4 of the paper).
+r"""The reward-machine reward ``δ_r(u, u')`` as a TorchRL transform (Eq. 3 and 4 of the paper).
 
 The transform applies a :class:`~torchrl_nrt.rm.reward_table.RewardTable` to each step's
 ``(u, u', transition, terminated)``. By default it writes ``reward + δ`` to a separate entry,
@@ -16,11 +16,13 @@ Examples:
     >>> from torchrl_nrt import RewardMachine
     >>> from torchrl_nrt.rm.reward_table import RewardTable
     >>> from torchrl_nrt.transforms import LabelingTransform, RewardMachineTransform
-    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'two', ConstantRewardFunction(0))\\n(1, 2, 'four', ConstantRewardFunction(10))")
+    >>> rm = RewardMachine.from_text("0\n[2]\n(0, 1, 'two', ConstantRewardFunction(0))\n"
+    ...                              "(1, 2, 'four', ConstantRewardFunction(10))")
     >>> labeler = LabelingTransform(rm, {"two": {"key": "observation", "op": ">=", "value": 2, "index": 0},
     ...                                  "four": {"key": "observation", "op": ">=", "value": 4, "index": 0}})
     >>> env = TransformedEnv(CountingEnv(max_steps=10), Compose(
-    ...     labeler, RewardMachineTransform(rm), RewardMachineReward(RewardTable.from_machine(rm), add_env_reward=False)))
+    ...     labeler, RewardMachineTransform(rm),
+    ...     RewardMachineReward(RewardTable.from_machine(rm), add_env_reward=False)))
     >>> step_one = lambda td: td.set("action", env.action_spec.one())  # always count up
     >>> env.rollout(10, step_one)["next", "shaped_reward"].squeeze(-1).tolist()
     [0.0, 0.0, 0.0, 10.0]
@@ -111,7 +113,7 @@ class RewardMachineReward(Transform):
         that took the step (``u`` and ``u_next`` the states ``transition`` leaves and enters), read
         instead of the table's formula; only for a table without the env's terms, where the two are
         the same numbers.
-        """
+        """  # noqa: E501
         name = owner or type(self).__name__
         terminated = require_entry(next_tensordict, self.terminated_key, name)
         reward = require_entry(next_tensordict, self.reward_key, name)

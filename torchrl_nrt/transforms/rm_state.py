@@ -1,4 +1,4 @@
-"""Reward-machine state tracking, ``u' = δ_u(u, L(s'))``, as a TorchRL transform.
+r"""Reward-machine state tracking, ``u' = δ_u(u, L(s'))``, as a TorchRL transform.
 
 The RM state lives in the tensordict (declared in the observation and state specs, the
 ``StepCounter`` pattern), so the transform works outside and inside ``SerialEnv``/``ParallelEnv``
@@ -17,7 +17,8 @@ Examples:
     >>> from torchrl.testing.mocking_classes import CountingEnv
     >>> from torchrl_nrt import RewardMachine
     >>> from torchrl_nrt.transforms import LabelingTransform
-    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'two', ConstantRewardFunction(0))\\n(1, 2, 'four', ConstantRewardFunction(1))")
+    >>> rm = RewardMachine.from_text("0\n[2]\n(0, 1, 'two', ConstantRewardFunction(0))\n"
+    ...                              "(1, 2, 'four', ConstantRewardFunction(1))")
     >>> labeler = LabelingTransform(rm, {"two": {"key": "observation", "op": ">=", "value": 2, "index": 0},
     ...                                  "four": {"key": "observation", "op": ">=", "value": 4, "index": 0}})
     >>> env = TransformedEnv(CountingEnv(max_steps=10), Compose(labeler, RewardMachineTransform(rm)))
@@ -197,7 +198,9 @@ class RewardMachineTransform(Transform):
         observation_spec[self.transition_key] = transition
         if self.env_terminated_key is not None:
             shape = (*observation_spec.shape, 1)
-            observation_spec[self.env_terminated_key] = Categorical(2, shape=shape, dtype=torch.bool, device=observation_spec.device)
+            observation_spec[self.env_terminated_key] = Categorical(
+                2, shape=shape, dtype=torch.bool, device=observation_spec.device
+            )
         return observation_spec
 
     def transform_input_spec(self, input_spec: Composite) -> Composite:

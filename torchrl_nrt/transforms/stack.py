@@ -1,4 +1,4 @@
-"""The whole reward-machine stack as one transform: labels, RM state, RM reward, one-hot state.
+r"""The whole reward-machine stack as one transform: labels, RM state, RM reward, one-hot state.
 
 :class:`RewardMachineStack` is a :class:`~torchrl.envs.Compose` of the four transforms of
 :mod:`torchrl_nrt.transforms` (so its specs, ``.to()``, pickling and offline ``forward`` are
@@ -22,7 +22,8 @@ Examples:
     >>> from torchrl.testing.mocking_classes import CountingEnv
     >>> from torchrl_nrt import RewardMachine
     >>> from torchrl_nrt.rm.reward_table import RewardTable
-    >>> rm = RewardMachine.from_text("0\\n[2]\\n(0, 1, 'two', ConstantRewardFunction(0))\\n(1, 2, 'four', ConstantRewardFunction(1))")
+    >>> rm = RewardMachine.from_text("0\n[2]\n(0, 1, 'two', ConstantRewardFunction(0))\n"
+    ...                              "(1, 2, 'four', ConstantRewardFunction(1))")
     >>> conditions = {"two": {"key": "observation", "op": ">=", "value": 2, "index": 0},
     ...               "four": {"key": "observation", "op": ">=", "value": 4, "index": 0}}
     >>> stack = RewardMachineStack(rm, conditions, RewardTable.from_machine(rm), one_hot=True)
@@ -85,7 +86,8 @@ class RewardMachineStack(Compose):
             ``transforms/_scalar.py`` when it applies (plain comparisons, a table-mode machine):
             the same machine step, labels and reward table as the tensor step (the table's
             :meth:`~torchrl_nrt.rm.RewardTable.step_constants`; the env's control and forward terms
-            added in Python floats, equal to float32 rounding; tested); what it saves per step is measured by ``benchmarks/bench_stack_overhead.py``, arm (h).
+            added in Python floats, equal to float32 rounding; tested); what it saves per step is
+            measured by ``benchmarks/bench_stack_overhead.py``, arm (h).
             ``False``: always the tensor step. :attr:`uses_scalar_path` tells which applies.
         write_env_terminated: also write the env's own ``terminated`` (``env_terminated``), which
             :class:`~torchrl_nrt.replay.CounterfactualReplayBuffer` needs; with ``write_labels``
@@ -183,7 +185,9 @@ class RewardMachineStack(Compose):
             onehot=observer.out_keys[0] if observer is not None else None,
             env_terminated=tracker.env_terminated_key,
         )
-        return ScalarStack(compiled, table, ScalarLabeler(conditions), keys, observer.eye if observer is not None else None)
+        return ScalarStack(
+            compiled, table, ScalarLabeler(conditions), keys, observer.eye if observer is not None else None
+        )
 
     def empty_cache(self) -> None:
         """Also forgets :meth:`_added`'s split (every ``Compose`` mutation calls this)."""
@@ -201,7 +205,11 @@ class RewardMachineStack(Compose):
         stages = list(self.transforms)
         own = [t for t in (self.labeler, self.tracker, self.rewarder, self.observer) if t is not None]
         start = next((i for i, t in enumerate(stages) if t is own[0]), None)
-        if start is None or len(stages) < start + len(own) or any(a is not b for a, b in zip(stages[start:], own)):
+        if (
+            start is None
+            or len(stages) < start + len(own)
+            or any(a is not b for a, b in zip(stages[start:], own, strict=False))
+        ):
             names = [type(t).__name__ for t in stages]
             raise NRTError(
                 f"{type(self).__name__}: its own stages {[type(t).__name__ for t in own]!r} must stay together and "
@@ -231,7 +239,9 @@ class RewardMachineStack(Compose):
         if tracker.labels_key not in self._dropped:
             next_tensordict.set(tracker.labels_key, labels)
         write_transition = tracker.transition_key not in self._dropped
-        u_next, transition = tracker.write_step(u, labels, next_tensordict, write_transition=write_transition, owner=owner)
+        u_next, transition = tracker.write_step(
+            u, labels, next_tensordict, write_transition=write_transition, owner=owner
+        )
         if self.rewarder is not None:
             constants = self.step_rewards
             if constants is not None and constants.device != u.device:

@@ -11,7 +11,8 @@ Examples:
     >>> import tempfile, pathlib
     >>> from torchrl_nrt.envs import load_rm
     >>> from torchrl_nrt.translation.potentials import machine_values
-    >>> art = SourceArtifact.from_potentials(machine_values(load_rm("NChain-F"), 0.9), {"env": "NChain-F", "method": "machine VI"})
+    >>> art = SourceArtifact.from_potentials(machine_values(load_rm("NChain-F"), 0.9),
+    ...                                      {"env": "NChain-F", "method": "machine VI"})
     >>> path = art.save(pathlib.Path(tempfile.mkdtemp()) / "source.json")
     >>> SourceArtifact.load(path).potentials[6], SourceArtifact.load(path).rm == load_rm("NChain-F")
     (0.0, True)

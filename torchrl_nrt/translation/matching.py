@@ -99,7 +99,11 @@ class RMMatch:
                 gone = [f"target state {x}" for x, y in ((u, a), (v, b)) if y is None]
                 lines.append(f"target edge {u} -> {v}: not kept ({' and '.join(gone)} unmapped)")
             elif a == b or g_src.has_edge(a, b):
-                lines.append(f"target edge {u} -> {v}: kept as source edge {a} -> {b}" if a != b else f"target edge {u} -> {v}: both ends on source state {a}")
+                lines.append(
+                    f"target edge {u} -> {v}: kept as source edge {a} -> {b}"
+                    if a != b
+                    else f"target edge {u} -> {v}: both ends on source state {a}"
+                )
             else:
                 lines.append(f"target edge {u} -> {v}: not kept (source states {a} -> {b} share no edge)")
         lines += [f"target state {t}: unmapped" for t, s in self.state_map.items() if s is None]
@@ -142,13 +146,15 @@ def _same_kind(a: dict[str, str], b: dict[str, str]) -> bool:
     return a["kind"] == b["kind"]
 
 
-def proposition_map(source: RewardMachine, target: RewardMachine, state_map: dict[int, int | None]) -> dict[str, str | None]:
+def proposition_map(
+    source: RewardMachine, target: RewardMachine, state_map: dict[int, int | None]
+) -> dict[str, str | None]:
     """Target proposition → source proposition, voted by mapped edges.
 
     Each target edge ``u → v`` (``u != v``) whose formula has one positive literal ``p`` votes for the
     positive literals of the source edges that arrive at ``state_map[v]`` on the shortest source path
-    from ``state_map[u]`` (its last hop: the event that completes the stage). The most voted source proposition wins (ties: sorted name); a target
-    proposition with no vote maps to ``None``.
+    from ``state_map[u]`` (its last hop: the event that completes the stage). The most voted source
+    proposition wins (ties: sorted name); a target proposition with no vote maps to ``None``.
     """
     graph = transition_graph(source)
     votes: dict[str, Counter[str]] = {p: Counter() for p in target.propositions}
@@ -178,7 +184,9 @@ def _consistency(source: RewardMachine, target: RewardMachine, state_map: dict[i
     return sum(1 for v in props.values() if v is not None and taken[v] == 1)
 
 
-def _pick(source: RewardMachine, target: RewardMachine, maps: Iterable[dict[int, int | None]]) -> dict[int, int | None] | None:
+def _pick(
+    source: RewardMachine, target: RewardMachine, maps: Iterable[dict[int, int | None]]
+) -> dict[int, int | None] | None:
     """The deterministic choice among several maps (most consistent propositions, then smallest images)."""
     best, best_key = None, None
     for m in maps:
@@ -191,7 +199,10 @@ def _pick(source: RewardMachine, target: RewardMachine, maps: Iterable[dict[int,
 
 # ---------------------------------------------------------------- isomorphism
 def all_rm_isomorphisms(
-    source: RewardMachine, target: RewardMachine, *, accepting: tuple[Iterable[int] | None, Iterable[int] | None] = (None, None)
+    source: RewardMachine,
+    target: RewardMachine,
+    *,
+    accepting: tuple[Iterable[int] | None, Iterable[int] | None] = (None, None),
 ) -> Iterator[dict[int, int | None]]:
     """Every bijection target state → source state preserving edges and kinds (Def. 4.1)."""
     g_src, g_tgt = transition_graph(source, accepting[0]), transition_graph(target, accepting[1])
@@ -306,7 +317,12 @@ def _features(graph: nx.DiGraph) -> dict[int, np.ndarray]:
 
 
 #: target kind -> the source kinds it may map to
-_ALLOWED = {"initial": ("initial",), "accepting": ("accepting",), "failing": ("failing",), "inner": ("inner", "initial")}
+_ALLOWED = {
+    "initial": ("initial",),
+    "accepting": ("accepting",),
+    "failing": ("failing",),
+    "inner": ("inner", "initial"),
+}
 _FORBIDDEN = 1e9
 
 
@@ -347,7 +363,7 @@ def approximate_match(source: RewardMachine, target: RewardMachine) -> RMMatch:
     )
     rows, cols = linear_sum_assignment(cost)
     state_map: dict[int, int | None] = {t: None for t in tgt}
-    state_map.update({tgt[r]: src[c] for r, c in zip(rows, cols) if cost[r, c] < _FORBIDDEN})
+    state_map.update({tgt[r]: src[c] for r, c in zip(rows, cols, strict=True) if cost[r, c] < _FORBIDDEN})
     _keep_depth_order(g_src, g_tgt, state_map)
     small = g_tgt if len(g_tgt) <= len(g_src) else g_src
     kept = sum(
@@ -356,17 +372,26 @@ def approximate_match(source: RewardMachine, target: RewardMachine) -> RMMatch:
         if state_map[u] is not None and state_map[v] is not None and g_src.has_edge(state_map[u], state_map[v])
     )
     score = kept / small.number_of_edges() if small.number_of_edges() else 1.0
-    return RMMatch("approximate", dict(sorted(state_map.items())), proposition_map(source, target, state_map), round(score, 4))
+    return RMMatch(
+        "approximate", dict(sorted(state_map.items())), proposition_map(source, target, state_map), round(score, 4)
+    )
 
 
 # ---------------------------------------------------------------- front door
 def _why(source: RewardMachine, target: RewardMachine) -> str:
     g_src, g_tgt = transition_graph(source), transition_graph(target)
-    k_src, k_tgt = Counter(nx.get_node_attributes(g_src, "kind").values()), Counter(nx.get_node_attributes(g_tgt, "kind").values())
-    parts = [f"sizes: source {len(g_src)} states / {g_src.number_of_edges()} edges, target {len(g_tgt)} / {g_tgt.number_of_edges()}"]
+    k_src, k_tgt = (
+        Counter(nx.get_node_attributes(g_src, "kind").values()),
+        Counter(nx.get_node_attributes(g_tgt, "kind").values()),
+    )
+    parts = [
+        f"sizes: source {len(g_src)} states / {g_src.number_of_edges()} edges, "
+        f"target {len(g_tgt)} / {g_tgt.number_of_edges()}"
+    ]
     parts.append(f"state kinds: source {dict(sorted(k_src.items()))}, target {dict(sorted(k_tgt.items()))}")
     parts.append(
-        f"out-degrees: source {sorted(d for _, d in g_src.out_degree())}, target {sorted(d for _, d in g_tgt.out_degree())}"
+        f"out-degrees: source {sorted(d for _, d in g_src.out_degree())}, "
+        f"target {sorted(d for _, d in g_tgt.out_degree())}"
     )
     return "; ".join(parts)
 

@@ -60,11 +60,11 @@ class Potentials:
     @property
     def unvisited(self) -> list[int]:
         """States with no estimate (NaN)."""
-        return [s for s, v in zip(self.rm.states, self.values.tolist()) if math.isnan(v)]
+        return [s for s, v in zip(self.rm.states, self.values.tolist(), strict=True) if math.isnan(v)]
 
     def as_dict(self) -> dict[int, float]:
         """State id → potential."""
-        return dict(zip(self.rm.states, self.values.tolist()))
+        return dict(zip(self.rm.states, self.values.tolist(), strict=True))
 
 
 def potentials_from_rollout(
@@ -91,7 +91,9 @@ def potentials_from_rollout(
         NRTError: the data lacks ``state_key`` or the values do not match its shape.
     """
     if state_key not in data.keys(include_nested=True):
-        raise NRTError(f"potentials_from_rollout needs {state_key!r} in the data; present: {sorted(map(str, data.keys()))!r}")
+        raise NRTError(
+            f"potentials_from_rollout needs {state_key!r} in the data; present: {sorted(map(str, data.keys()))!r}"
+        )
     flat = data.reshape(-1)
     with torch.no_grad():
         out = value(flat.exclude("next") if "next" in flat.keys() else flat)
@@ -125,7 +127,7 @@ def machine_values(rm: RewardMachine, gamma: float, *, tol: float = 1e-9, max_it
                 if e.source == s
             ]
             new[i] = max(options, default=0.0)
-        if max(abs(a - b) for a, b in zip(new, v)) < tol:
+        if max(abs(a - b) for a, b in zip(new, v, strict=True)) < tol:
             v = new
             break
         v = new
@@ -161,7 +163,9 @@ class ProductValues:
         max_states: a bound on the search.
     """
 
-    def __init__(self, env: TransformedEnv, gamma: float, *, frozen: tuple[str, ...] = ("used_steps",), max_states: int = 200_000) -> None:
+    def __init__(
+        self, env: TransformedEnv, gamma: float, *, frozen: tuple[str, ...] = ("used_steps",), max_states: int = 200_000
+    ) -> None:
         _check_gamma(gamma)
         self.gamma = gamma
         self.labeler: LabelingTransform = _find(env, LabelingTransform)  # type: ignore[assignment]
@@ -243,7 +247,7 @@ class ProductValues:
         for k, (_, u) in self.states.items():
             sums[u] += self.values[k]
             counts[u] += 1
-        values = [s / c if c else math.nan for s, c in zip(sums, counts)]
+        values = [s / c if c else math.nan for s, c in zip(sums, counts, strict=True)]
         return Potentials(self.rm, torch.tensor(values, dtype=torch.float32), torch.tensor(counts), self.gamma)
 
 

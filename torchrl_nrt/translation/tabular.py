@@ -39,7 +39,9 @@ class TabularQ:
         epsilon: the final exploration rate; training decays it linearly from 1 over its first half.
     """
 
-    def __init__(self, env: EnvBase, keys: Sequence[str], *, gamma: float, lr: float = 0.5, epsilon: float = 0.2) -> None:
+    def __init__(
+        self, env: EnvBase, keys: Sequence[str], *, gamma: float, lr: float = 0.5, epsilon: float = 0.2
+    ) -> None:
         self.env = env
         self.keys = list(keys)
         self.gamma, self.lr, self.epsilon = gamma, lr, epsilon
@@ -53,7 +55,10 @@ class TabularQ:
     def _size(self, key: str) -> int:
         spec = self.env.observation_spec.get(key, None)
         if spec is None:
-            raise NRTError(f"TabularQ: no observation entry {key!r}; entries: {sorted(map(str, self.env.observation_spec.keys()))!r}")
+            raise NRTError(
+                f"TabularQ: no observation entry {key!r}; "
+                f"entries: {sorted(map(str, self.env.observation_spec.keys()))!r}"
+            )
         space = spec.space
         if hasattr(space, "n"):
             per = int(space.n)
@@ -66,7 +71,7 @@ class TabularQ:
     def index(self, td: TensorDictBase) -> torch.Tensor:
         """The table row of each sample."""
         out = torch.zeros(td.batch_size, dtype=torch.int64)
-        for key, size in zip(self.keys, self._sizes):
+        for key, size in zip(self.keys, self._sizes, strict=True):
             x = td.get(key).to(torch.int64)
             if x.ndim > len(td.batch_size):  # a vector entry such as a (row, col) position
                 per = round(size ** (1 / x.shape[-1]))
