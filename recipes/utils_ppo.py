@@ -448,9 +448,9 @@ def make_ppo_loss(
             integer; ``loss.mini_batch_size`` not an integer from 1 to ``collector.frames_per_batch``.
     """
     epochs, size, frames = cfg.loss.ppo_epochs, cfg.loss.mini_batch_size, cfg.collector.frames_per_batch
-    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
+    if epochs < 1:  # whole numbers both: utils_common.load_config keeps each key's kind
         raise SystemExit(f"loss.ppo_epochs must be a positive integer, got {epochs!r}")
-    if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= frames:
+    if not 1 <= size <= frames:
         raise SystemExit(
             f"loss.mini_batch_size must be an integer from 1 to collector.frames_per_batch ({frames}), got {size!r}"
         )
