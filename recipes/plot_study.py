@@ -54,6 +54,13 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("SparseAnt", "ppo-nrt-reward/no-contact-forces", "no contact forces, clip 0.2"),
         ("SparseAnt", "ppo-nrt-reward", "no contact forces, clip 0.1 (default)"),
     ]),
+    "hopper_reworked_loop": ("Sparse Hopper PPO-NRT, reworked loop", [
+        ("SparseHopper", "ppo-nrt-reward", "default"),
+        ("SparseHopper", "ppo-nrt-reward/checkpoints-0.15-0.5-1-1.5-2", "five checkpoints"),
+        ("SparseHopper", "ppo-nrt-reward/gamma-0.999", "γ = 0.999"),
+        ("SparseHopper", "ppo-nrt-reward/failure-0.3", "failure penalty 0.3"),
+        ("SparseHopper", "ppo-nrt-reward/failure-0.3-gamma-0.999", "failure penalty 0.3, γ = 0.999"),
+    ]),
     "rm_observation": ("RM state in the observation", [
         ("SparseHalfCheetah", "ppo-nrt-reward/shorter-run", "without (default)"),
         ("SparseHalfCheetah", "ppo-nrt-rm-reward/500k-run", "with"),
@@ -61,7 +68,7 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("NChain-9", "dqn-nrt-reward/progress-no-rm-observation", "without"),
     ]),
     "failure_penalty": ("Failure penalty", [
-        ("SparseHopper", "ppo-nrt-reward", "0.1 (default)"),
+        ("SparseHopper", "ppo-nrt-reward/300k", "0.1 (default)"),
         ("SparseHopper", "ppo-nrt-reward/no-failure-penalty", "none"),
         ("SparseAnt", "ppo-nrt-reward/1-env-300k", "0.1 (default)"),
         ("SparseAnt", "ppo-nrt-reward/no-failure-penalty", "none"),
