@@ -41,8 +41,8 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
     "checkpoints": ("Checkpoint spacing", [
         ("SparseHalfCheetah", "ppo-nrt-reward/1-env", "1, 3, 5, 7 (default)"),
         ("SparseHalfCheetah", "ppo-nrt-reward/a3-checkpoints", "A.3: 2, 4, 6, 8"),
-        ("SparseHopper", "ppo-nrt-reward/no-failure-penalty", "0.15, 0.5, 1, 1.75 (default)"),
-        ("SparseHopper", "ppo-nrt-reward/checkpoints-0.5-1-1.5-2", "0.5, 1, 1.5, 2"),
+        ("SparseHopper", "ppo-nrt-reward/no-failure-penalty", "0.15, 0.5, 1, 1.75 (default), no failure penalty"),
+        ("SparseHopper", "ppo-nrt-reward/checkpoints-0.5-1-1.5-2", "0.5, 1, 1.5, 2, no failure penalty"),
     ]),
     "denser_target": ("A denser target machine (NChain-F translated onto it)", [
         ("SparseAnt", "ppo-nrt-reward/4-checkpoints", "4 checkpoints: 1, 2, 3, 4 (the A.3 machine)"),
