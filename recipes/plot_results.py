@@ -3,7 +3,7 @@
 Reads JSON-lines files written by the recipes (``results.jsonl``, one row per evaluation with keys
 ``task``, ``variant``, ``seed``, ``frames``, ``eval_success_rate``, ``eval_return``) or a JSON list
 such as ``docs/results/results.json``; draws one panel pair per task, one line per variant (mean
-over seeds, shaded min–max).
+over seeds, shaded min–max; a distinct colour and line style per variant of a panel).
 
 With ``--headline FOLDER`` it draws instead one headline figure per task,
 ``FOLDER/headline_<task>.png``: only the shipped defaults of the paper's variants
@@ -47,6 +47,20 @@ COLOURS: dict[str, str] = {
 }  # fmt: skip
 
 
+#: line styles of :func:`plot_runs`, one per run of ten colours, so a panel's variants stay distinct past ten
+LINE_STYLES: tuple[str, ...] = ("-", "--", ":", "-.")
+
+
+def line_style(index: int) -> dict[str, str]:
+    """Colour and line style of the ``index``-th variant of a :func:`plot_runs` panel, distinct for 40 variants.
+
+    Example:
+        >>> line_style(0), line_style(10)
+        ({'color': 'C0', 'linestyle': '-'}, {'color': 'C0', 'linestyle': '--'})
+    """
+    return {"color": f"C{index % 10}", "linestyle": LINE_STYLES[index // 10 % len(LINE_STYLES)]}
+
+
 def read_rows(paths: Iterable[Path]) -> list[dict]:
     """All rows of the given files (JSON lines or one JSON list)."""
     rows: list[dict] = []
@@ -82,13 +96,15 @@ def plot_runs(paths: Iterable[Path], out: Path, *, title: str | None = None) -> 
         for r in rows:
             if r["task"] == task:
                 by_variant[r["variant"]][r["seed"]][r["frames"]] = r
-        for variant, seeds in sorted(by_variant.items()):
+        for index, (variant, seeds) in enumerate(sorted(by_variant.items())):
+            style = line_style(index)
             for ax, key in ((ax_s, "eval_success_rate"), (ax_r, "eval_return")):
                 frames = sorted({f for runs in seeds.values() for f in runs})
                 values = [[runs[f][key] for runs in seeds.values() if f in runs] for f in frames]
                 mean = [sum(v) / len(v) for v in values]
-                ax.plot(frames, mean, label=f"{variant} ({len(seeds)} seed{'s' * (len(seeds) > 1)})")
-                ax.fill_between(frames, [min(v) for v in values], [max(v) for v in values], alpha=0.2)
+                ax.plot(frames, mean, label=f"{variant} ({len(seeds)} seed{'s' * (len(seeds) > 1)})", **style)
+                low, high = [min(v) for v in values], [max(v) for v in values]
+                ax.fill_between(frames, low, high, color=style["color"], alpha=0.2)
         ax_s.set(title=f"{task}: evaluation success rate", xlabel="frames", ylim=(-0.05, 1.05))
         ax_r.set(title=f"{task}: evaluation return", xlabel="frames")
         ax_r.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))  # beside the curves, not over them

@@ -82,6 +82,29 @@ def test_headline_figures_have_few_lines_and_fixed_colours(report, tmp_path):
     plt.close("all")
 
 
+def test_curves_give_every_variant_of_a_panel_its_own_line(report, tmp_path):
+    plot_results, results_table = report
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    drawn = []
+    original = plot_results.save_figure
+
+    def keep(fig, out, dpi):
+        drawn.extend([(line.get_color(), line.get_linestyle()) for line in ax.get_lines()] for ax in fig.axes)
+        return original(fig, out, dpi)
+
+    plot_results.save_figure = keep
+    try:
+        plot_results.plot_runs([results_table.RESULTS], tmp_path / "curves.png")
+    finally:
+        plot_results.save_figure = original
+    assert max(len(styles) for styles in drawn) > 10  # more variants in a panel than one colour cycle
+    for styles in drawn:
+        assert len(set(styles)) == len(styles)
+    plt.close("all")
+
+
 def test_every_study_factor_draws_from_rows_that_exist(report, tmp_path):
     plot_results, results_table = report
     import plot_study
