@@ -58,6 +58,7 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("SparseHopper", "ppo-nrt-reward", "default"),
         ("SparseHopper", "ppo-nrt-reward/checkpoints-0.15-0.5-1-1.5-2", "five checkpoints"),
         ("SparseHopper", "ppo-nrt-reward/gamma-0.999", "γ = 0.999"),
+        ("SparseHopper", "ppo-nrt-reward/failure-0.2", "failure penalty 0.2"),
         ("SparseHopper", "ppo-nrt-reward/failure-0.3", "failure penalty 0.3"),
         ("SparseHopper", "ppo-nrt-reward/failure-0.3-gamma-0.999", "failure penalty 0.3, γ = 0.999"),
         ("SparseHopper", "ppo-nrt-reward/lr-1.5e-4", "learning rate 1.5e-4"),
