@@ -18,6 +18,24 @@ def report(monkeypatch):
     return plot_results, results_table
 
 
+@pytest.fixture
+def drawn(report, monkeypatch):
+    """Every figure the report saves: file name -> one list per axes of (label, colour, line style)."""
+    pytest.importorskip("matplotlib")
+    plot_results, _ = report
+    figures: dict[str, list[list[tuple[str, str, str]]]] = {}
+    original = plot_results.save_figure
+
+    def keep(fig, out, dpi):
+        figures[Path(out).name] = [
+            [(line.get_label(), line.get_color(), line.get_linestyle()) for line in ax.get_lines()] for ax in fig.axes
+        ]
+        return original(fig, out, dpi)
+
+    monkeypatch.setattr(plot_results, "save_figure", keep)
+    return figures
+
+
 def test_committed_tables_match_the_results(report):
     plot_results, results_table = report
     rows = plot_results.read_rows([results_table.RESULTS])
@@ -50,58 +68,33 @@ def test_table_counts_first_success_and_holding(report):
         results_table.replace_block("no markers here", "x", Path("README.md"))
 
 
-def test_headline_figures_have_few_lines_and_fixed_colours(report, tmp_path):
+def test_headline_figures_have_few_lines_and_fixed_colours(report, drawn, tmp_path):
     plot_results, results_table = report
-    pytest.importorskip("matplotlib")
     import matplotlib.pyplot as plt
 
     rows = plot_results.read_rows([results_table.RESULTS])
-    drawn = {}
-    original = plot_results.save_figure
-
-    def keep(fig, out, dpi):
-        drawn[out.name] = [
-            (ax.get_title(), [(line.get_label(), line.get_color()) for line in ax.get_lines()]) for ax in fig.axes
-        ]
-        return original(fig, out, dpi)
-
-    plot_results.save_figure = keep
-    try:
-        paths = plot_results.plot_headlines(rows, tmp_path)
-    finally:
-        plot_results.save_figure = original
+    paths = plot_results.plot_headlines(rows, tmp_path)
     assert {p.name for p in paths} >= {
         "headline_SparseAnt.png", "headline_SparseHalfCheetah.png", "headline_NChain-9.png"
     }
     for panels in drawn.values():
-        for _, lines in panels:
+        for lines in panels:
             assert 1 <= len(lines) <= 6
-            for label, colour in lines:
+            for label, colour, _ in lines:
                 assert "/" not in label  # shipped defaults only
                 assert colour == plot_results.COLOURS[label.split(" (")[0]]
     plt.close("all")
 
 
-def test_curves_give_every_variant_of_a_panel_its_own_line(report, tmp_path):
+def test_curves_give_every_variant_of_a_panel_its_own_line(report, drawn, tmp_path):
     plot_results, results_table = report
-    pytest.importorskip("matplotlib")
     import matplotlib.pyplot as plt
 
-    drawn = []
-    original = plot_results.save_figure
-
-    def keep(fig, out, dpi):
-        drawn.extend([(line.get_color(), line.get_linestyle()) for line in ax.get_lines()] for ax in fig.axes)
-        return original(fig, out, dpi)
-
-    plot_results.save_figure = keep
-    try:
-        plot_results.plot_runs([results_table.RESULTS], tmp_path / "curves.png")
-    finally:
-        plot_results.save_figure = original
-    assert max(len(styles) for styles in drawn) > 10  # more variants in a panel than one colour cycle
-    for styles in drawn:
-        assert len(set(styles)) == len(styles)
+    plot_results.plot_runs([results_table.RESULTS], tmp_path / "curves.png")
+    styles = [[(colour, style) for _, colour, style in lines] for lines in drawn["curves.png"]]
+    assert max(len(panel) for panel in styles) > 10  # more variants in a panel than one colour cycle
+    for panel in styles:
+        assert len(set(panel)) == len(panel)
     plt.close("all")
 
 
