@@ -63,6 +63,7 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("SparseHopper", "ppo-nrt-reward/failure-0.3-gamma-0.999", "failure penalty 0.3, γ = 0.999"),
         ("SparseHopper", "ppo-nrt-reward/lr-1.5e-4", "learning rate 1.5e-4"),
         ("SparseHopper", "ppo-nrt-reward/entropy-0.01", "entropy coefficient 0.01"),
+        ("SparseHopper", "ppo-nrt-reward/entropy-0.01-failure-0.3", "entropy 0.01, failure penalty 0.3"),
     ]),
     "rm_observation": ("RM state in the observation", [
         ("SparseHalfCheetah", "ppo-nrt-reward/shorter-run", "without (default)"),
