@@ -20,8 +20,13 @@ def report(monkeypatch):
 
 @pytest.fixture
 def drawn(report, monkeypatch):
-    """Every figure the report saves: file name -> one list per axes of (label, colour, line style)."""
+    """Every figure the report saves: file name -> one list per axes of (label, colour, line style).
+
+    Closes every open figure after the test, whether it passed or not.
+    """
     pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
     plot_results, _ = report
     figures: dict[str, list[list[tuple[str, str, str]]]] = {}
     original = plot_results.save_figure
@@ -33,7 +38,8 @@ def drawn(report, monkeypatch):
         return original(fig, out, dpi)
 
     monkeypatch.setattr(plot_results, "save_figure", keep)
-    return figures
+    yield figures
+    plt.close("all")
 
 
 def test_committed_tables_match_the_results(report):
@@ -70,8 +76,6 @@ def test_table_counts_first_success_and_holding(report):
 
 def test_headline_figures_have_few_lines_and_fixed_colours(report, drawn, tmp_path):
     plot_results, results_table = report
-    import matplotlib.pyplot as plt
-
     rows = plot_results.read_rows([results_table.RESULTS])
     paths = plot_results.plot_headlines(rows, tmp_path)
     assert {p.name for p in paths} >= {
@@ -83,19 +87,15 @@ def test_headline_figures_have_few_lines_and_fixed_colours(report, drawn, tmp_pa
             for label, colour, _ in lines:
                 assert "/" not in label  # shipped defaults only
                 assert colour == plot_results.COLOURS[label.split(" (")[0]]
-    plt.close("all")
 
 
 def test_curves_give_every_variant_of_a_panel_its_own_line(report, drawn, tmp_path):
     plot_results, results_table = report
-    import matplotlib.pyplot as plt
-
     plot_results.plot_runs([results_table.RESULTS], tmp_path / "curves.png")
     styles = [[(colour, style) for _, colour, style in lines] for lines in drawn["curves.png"]]
     assert max(len(panel) for panel in styles) > 10  # more variants in a panel than one colour cycle
     for panel in styles:
         assert len(set(panel)) == len(panel)
-    plt.close("all")
 
 
 def test_every_study_factor_draws_from_rows_that_exist(report, tmp_path):
