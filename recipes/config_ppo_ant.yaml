@@ -79,3 +79,8 @@ tasks:                       # per-task settings over the ones above, for that e
       clip_epsilon: 0.1
     model:
       default_scale: 0.5
+  SparseHopper:              # why: docs/results/README.md (sparse Hopper with PPO on the reworked loop)
+    loss:
+      entropy_coeff: 0.01
+    nrt:
+      failure: 0.3           # a fall pays -0.3 x the task reward

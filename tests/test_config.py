@@ -93,6 +93,16 @@ def test_a_tasks_block_sets_its_env_s_values_and_the_command_line_still_wins(loa
     assert load("ppo_ant", "loss.clip_epsilon=0.2").loss.clip_epsilon == 0.2
 
 
+def test_the_hopper_block_sets_the_entropy_bonus_and_the_shared_failure_penalty(load):
+    """tasks.SparseHopper sets a loss key and an nrt key of config_shared.yaml, for SparseHopper only."""
+    hopper, cheetah = load("ppo_ant", "env.name=SparseHopper"), load("ppo_ant", "env.name=SparseHalfCheetah")
+    assert (hopper.loss.entropy_coeff, hopper.nrt.failure) == (0.01, 0.3)
+    assert (cheetah.loss.entropy_coeff, cheetah.nrt.failure) == (0.0, 0.1)
+    assert load("ppo_ant").nrt.failure == 0.1  # SparseAnt keeps the shared penalty
+    assert load("ppo_ant", "env.name=SparseHopper", "nrt.failure=0.1").nrt.failure == 0.1
+    assert load("sac_ant", "env.name=SparseHopper").nrt.failure == 0.1  # the block is the PPO recipe's
+
+
 @pytest.mark.parametrize(
     ("block", "message"),
     [
