@@ -55,7 +55,7 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("SparseAnt", "ppo-nrt-reward", "no contact forces, clip 0.1 (default)"),
     ]),
     "hopper_reworked_loop": ("Sparse Hopper PPO-NRT, reworked loop", [
-        ("SparseHopper", "ppo-nrt-reward", "default"),
+        ("SparseHopper", "ppo-nrt-reward/failure-0.1", "failure penalty 0.1 (default before)"),
         ("SparseHopper", "ppo-nrt-reward/checkpoints-0.15-0.5-1-1.5-2", "five checkpoints"),
         ("SparseHopper", "ppo-nrt-reward/gamma-0.999", "γ = 0.999"),
         ("SparseHopper", "ppo-nrt-reward/failure-0.2", "failure penalty 0.2"),
@@ -63,7 +63,7 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("SparseHopper", "ppo-nrt-reward/failure-0.3-gamma-0.999", "failure penalty 0.3, γ = 0.999"),
         ("SparseHopper", "ppo-nrt-reward/lr-1.5e-4", "learning rate 1.5e-4"),
         ("SparseHopper", "ppo-nrt-reward/entropy-0.01", "entropy coefficient 0.01"),
-        ("SparseHopper", "ppo-nrt-reward/entropy-0.01-failure-0.3", "entropy 0.01, failure penalty 0.3"),
+        ("SparseHopper", "ppo-nrt-reward", "entropy 0.01, failure penalty 0.3 (default)"),
     ]),
     "rm_observation": ("RM state in the observation", [
         ("SparseHalfCheetah", "ppo-nrt-reward/shorter-run", "without (default)"),
@@ -72,7 +72,7 @@ FACTORS: dict[str, tuple[str, list[tuple[str, str, str]]]] = {
         ("NChain-9", "dqn-nrt-reward/progress-no-rm-observation", "without"),
     ]),
     "failure_penalty": ("Failure penalty", [
-        ("SparseHopper", "ppo-nrt-reward/300k", "0.1 (default)"),
+        ("SparseHopper", "ppo-nrt-reward/300k", "0.1 (default then)"),
         ("SparseHopper", "ppo-nrt-reward/no-failure-penalty", "none"),
         ("SparseAnt", "ppo-nrt-reward/1-env-300k", "0.1 (default)"),
         ("SparseAnt", "ppo-nrt-reward/no-failure-penalty", "none"),
