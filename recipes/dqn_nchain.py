@@ -134,8 +134,12 @@ def main(argv: list[str]) -> dict[str, float]:
         run.log(metrics, frames)
         bar.update(data.numel())
         bar.set_postfix(success=metrics.get("eval/success_rate", "-"), eps=round(float(greedy.eps), 3), refresh=False)
+        if run.stop_signal is not None:  # SIGTERM / SIGUSR1 (RunRecord): checkpoint and stop
+            break
     bar.close()
     collector.shutdown()
+    if run.stop_signal is not None:
+        return run.stopped(frames)
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, curve
     return run.finish(frames, evaluate())

@@ -124,8 +124,12 @@ def main(argv: list[str]) -> dict[str, float]:
         bar.set_postfix(
             ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-")
         )
+        if run.stop_signal is not None:  # SIGTERM / SIGUSR1 (RunRecord): checkpoint and stop
+            break
     bar.close()
     collector.shutdown()
+    if run.stop_signal is not None:
+        return run.stopped(frames)
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, curve
     return run.finish(frames, evaluation(cfg, eval_env, actor, accepting))

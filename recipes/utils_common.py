@@ -7,6 +7,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -31,6 +32,7 @@ from torchrl_nrt.rm.reward_table import RewardTable
 Config = DictConfig  # a recipe's configuration: attribute access (``cfg.env.name``), struct mode (no new keys)
 
 SHARED = Path(__file__).resolve().parent / "config_shared.yaml"
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGUSR1)  # a scheduler's "stop soon": checkpoint at the batch's end, then stop
 
 
 def load_config(path: Path, overrides: Sequence[str], variants: Sequence[str]) -> Config:
@@ -206,6 +208,12 @@ class RunRecord:
     Created once the models exist (after :func:`resume`); the recipe's loop calls :meth:`evaluated`,
     :meth:`log` and :meth:`checkpoint`, and :meth:`finish` after the final evaluation.
 
+    From its creation to :meth:`finish` or :meth:`stopped`, ``SIGTERM`` and ``SIGUSR1`` (what a
+    scheduler sends before it ends a job, e.g. SLURM's ``--signal``) set :attr:`stop_signal`
+    instead of ending the process: the recipe's loop leaves at the end of the batch it is on and
+    calls :meth:`stopped`, which writes the checkpoint to resume from. A second such signal ends
+    the process at once (the handlers found before are restored first).
+
     Args:
         cfg: the recipe's configuration.
         run_dir, exp_name: from :func:`make_run_dir`.
@@ -229,6 +237,22 @@ class RunRecord:
         self.curve = run_dir / "learning_curve.png"
         files = {"results": self.results, "curve": self.curve, "checkpoint": run_dir / "checkpoint.pt"}
         self.progress = Progress(cfg.collector.total_frames, frames, files)
+        self.stop_signal: int | None = None  # the stop signal received, if one was
+        self._handlers = {sig: signal.signal(sig, self._request_stop) for sig in STOP_SIGNALS}
+
+    def _request_stop(self, signum: int, frame: Any) -> None:
+        """The stop signals' handler: the first one is kept in :attr:`stop_signal`, a second ends the process."""
+        if self.stop_signal is not None:
+            self._restore_handlers()
+            signal.raise_signal(signum)
+            return
+        self.stop_signal = signum
+        tqdm.tqdm.write(f"{signal.Signals(signum).name}: stopping with a checkpoint at the end of this batch")
+
+    def _restore_handlers(self) -> None:
+        """Puts back the stop signals' handlers found at creation."""
+        for sig, handler in self._handlers.items():
+            signal.signal(sig, handler)
 
     def evaluated(self, frames: int, metrics: dict[str, float], *, echo: bool = True) -> None:
         """Appends the results row of an evaluation in ``metrics`` (and prints the progress line)."""
@@ -250,12 +274,30 @@ class RunRecord:
         self.log(final, frames)
         self.checkpoint(frames)
         plot_runs([self.results], self.curve, title=self.exp_name)
+        self._restore_handlers()
         print(self.progress.line(frames, final))
         print(
             f"final: success {final['eval/success_rate']:.2f}, return {final['eval/return']:.4g} after {frames} frames"
         )
         print(f"results: {self.results}; curve: {self.curve}")
         return final
+
+    def stopped(self, frames: int) -> dict[str, float]:
+        """After a stop signal: the checkpoint at ``frames``, the curve so far and how to resume; no final evaluation.
+
+        Returns:
+            An empty dict: the run has no final metrics.
+        """
+        path = self.checkpoint(frames)
+        if self.results.exists():
+            plot_runs([self.results], self.curve, title=self.exp_name)
+        self._restore_handlers()
+        name = signal.Signals(self.stop_signal).name if self.stop_signal is not None else "stop"
+        print(
+            f"{name}: stopped at {frames} of {self.cfg.collector.total_frames} frames; checkpoint: {path}; "
+            f"to go on, rerun with checkpoint.resume={path}"
+        )
+        return {}
 
 
 def resume(cfg: Config, state: dict[str, Any], buffer: ReplayBuffer | None = None) -> int:

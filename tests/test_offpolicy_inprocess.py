@@ -102,3 +102,73 @@ def test_sac_with_counterfactual_experiences_sees_the_rm_state(recipes, tmp_path
     checkpoint = torch.load(tmp_path / "SparseHopper-sac-nrt-crm-s0" / "checkpoint.pt", weights_only=False)
     first = next(v for k, v in checkpoint["loss"].items() if k.endswith("weight") and "actor" in k)
     assert first.shape[-1] == 11 + 6  # Hopper's 11 observations and the machine's 6 states, one-hot
+
+
+SAC_STOP = [
+    "collector.total_frames=400", "collector.frames_per_batch=100", "collector.init_random_frames=100",
+    "eval.interval=100", "eval.episodes=1", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.05",
+    "model.hidden=[16]", "logger.backend=csv", "env.name=SparseHopper", "checkpoint.buffer=true", "compile=false",
+]  # fmt: skip
+
+
+def signal_at_log(monkeypatch, utils_common, at_frames: int, times: int) -> None:
+    """``RunRecord.log`` raises SIGTERM ``times`` times in the process when it logs ``at_frames``."""
+    import signal
+
+    log = utils_common.RunRecord.log
+
+    def logging_then_signal(self, metrics, frames):
+        log(self, metrics, frames)
+        if frames == at_frames:
+            for _ in range(times):
+                signal.raise_signal(signal.SIGTERM)
+
+    monkeypatch.setattr(utils_common.RunRecord, "log", logging_then_signal)
+
+
+def test_sac_ant_stops_with_a_checkpoint_on_sigterm(recipes, tmp_path, monkeypatch, capsys):
+    """SIGTERM during a batch: the loop ends after it, the checkpoint holds its frames, the handlers are put back,
+    and a resume plays the rest."""
+    import signal
+
+    import sac_ant
+    import utils_common
+
+    before = signal.getsignal(signal.SIGTERM)
+    signal_at_log(monkeypatch, utils_common, at_frames=200, times=1)
+    assert sac_ant.main([*SAC_STOP, f"logger.dir={tmp_path}"]) == {}  # no final evaluation
+    run = tmp_path / "SparseHopper-sac-nrt-reward-s0"
+    assert signal.getsignal(signal.SIGTERM) is before
+    ckpt = run / "checkpoint.pt"
+    assert torch.load(ckpt, weights_only=False)["frames"] == 200
+    said = capsys.readouterr().out
+    assert f"SIGTERM: stopped at 200 of 400 frames; checkpoint: {ckpt}; to go on, rerun with " in said
+    assert f"checkpoint.resume={ckpt}" in said
+    rows = [json.loads(line)["frames"] for line in (run / "results.jsonl").read_text().splitlines()]
+    assert rows == [100, 200]
+
+    monkeypatch.undo()
+    monkeypatch.syspath_prepend(str(RECIPES))
+    final = sac_ant.main([*SAC_STOP, f"logger.dir={tmp_path}", f"checkpoint.resume={ckpt}"])
+    rows = [json.loads(line)["frames"] for line in (run / "results.jsonl").read_text().splitlines()]
+    assert rows == [100, 200, 300, 400] and "eval/success_rate" in final
+    assert torch.load(ckpt, weights_only=False)["frames"] == 400
+
+
+def test_a_second_sigterm_goes_to_the_handler_found_before(recipes, tmp_path, monkeypatch):
+    """The first SIGTERM asks for the checkpoint; a second restores the earlier handler and delivers to it."""
+    import signal
+
+    import sac_ant
+    import utils_common
+
+    received = []
+    before = signal.signal(signal.SIGTERM, lambda signum, frame: received.append(signum))
+    try:
+        signal_at_log(monkeypatch, utils_common, at_frames=100, times=2)
+        assert sac_ant.main([*SAC_STOP, f"logger.dir={tmp_path}"]) == {}
+        assert received == [signal.SIGTERM]
+        ckpt = tmp_path / "SparseHopper-sac-nrt-reward-s0" / "checkpoint.pt"
+        assert torch.load(ckpt, weights_only=False)["frames"] == 100
+    finally:
+        signal.signal(signal.SIGTERM, before)

@@ -300,3 +300,32 @@ def test_plot_scalars_summarises_csv_logs(tmp_path, monkeypatch):
 
     assert smooth([0.0, 1.0, 2.0, 3.0], 2) == [0.0, 0.5, 1.5, 2.5]
     assert last_quarter_mean([1.0, 2.0, 3.0]) == 3.0
+
+
+def test_ppo_ant_stops_with_a_checkpoint_on_sigterm(tmp_path):
+    """SIGTERM to the recipe (two collector worker processes, as shipped): it checkpoints the batch it is on,
+    shuts its workers down and exits 0, saying how to resume."""
+    import signal
+    import time
+
+    import torch
+
+    total = 512 * 400
+    args = ["variant=ppo", f"logger.dir={tmp_path}", *TINY, f"collector.total_frames={total}", "env.num_envs=4"]
+    run = tmp_path / "SparseAnt-ppo-s0"
+    with open(tmp_path / "out.txt", "w") as out:
+        command = [sys.executable, str(RECIPES / "ppo_ant.py"), *args]
+        proc = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 300
+        while not ((run / "results.jsonl").exists() and (run / "results.jsonl").read_text()):  # the first evaluation
+            assert proc.poll() is None and time.monotonic() < deadline, (tmp_path / "out.txt").read_text()[-3000:]
+            time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=300) == 0, (tmp_path / "out.txt").read_text()[-3000:]
+    frames = torch.load(run / "checkpoint.pt", weights_only=False)["frames"]
+    assert 512 <= frames < total and frames % 512 == 0
+    checkpoint = run / "checkpoint.pt"
+    stdout = (tmp_path / "out.txt").read_text()
+    assert f"SIGTERM: stopped at {frames} of {total} frames; checkpoint: {checkpoint}; " in stdout
+    assert f"to go on, rerun with checkpoint.resume={checkpoint}" in stdout
+    assert all(json.loads(line)["frames"] <= frames for line in (run / "results.jsonl").read_text().splitlines())
