@@ -8,6 +8,7 @@ import os
 import re
 import shutil
 import signal
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -212,7 +213,8 @@ class RunRecord:
     scheduler sends before it ends a job, e.g. SLURM's ``--signal``) set :attr:`stop_signal`
     instead of ending the process: the recipe's loop leaves at the end of the batch it is on and
     calls :meth:`stopped`, which writes the checkpoint to resume from. A second such signal ends
-    the process at once (the handlers found before are restored first).
+    the process at once (the handlers found before are restored first). Run from another thread
+    than the main one, the recipe leaves the signals as they are.
 
     Args:
         cfg: the recipe's configuration.
@@ -238,7 +240,8 @@ class RunRecord:
         files = {"results": self.results, "curve": self.curve, "checkpoint": run_dir / "checkpoint.pt"}
         self.progress = Progress(cfg.collector.total_frames, frames, files)
         self.stop_signal: int | None = None  # the stop signal received, if one was
-        self._handlers = {sig: signal.signal(sig, self._request_stop) for sig in STOP_SIGNALS}
+        in_main = threading.current_thread() is threading.main_thread()  # Python handles signals only there
+        self._handlers = {sig: signal.signal(sig, self._request_stop) for sig in STOP_SIGNALS} if in_main else {}
 
     def _request_stop(self, signum: int, frame: Any) -> None:
         """The stop signals' handler: the first one is kept in :attr:`stop_signal`, a second ends the process."""

@@ -172,3 +172,18 @@ def test_a_second_sigterm_goes_to_the_handler_found_before(recipes, tmp_path, mo
         assert torch.load(ckpt, weights_only=False)["frames"] == 100
     finally:
         signal.signal(signal.SIGTERM, before)
+
+
+def test_sac_ant_runs_in_a_thread_without_taking_the_signals(recipes, tmp_path):
+    """Off the main thread (where Python cannot set signal handlers) the recipe trains and leaves SIGTERM alone."""
+    import signal
+    import threading
+
+    import sac_ant
+
+    before, results = signal.getsignal(signal.SIGTERM), []
+    thread = threading.Thread(target=lambda: results.append(sac_ant.main([*SAC_STOP, f"logger.dir={tmp_path}"])))
+    thread.start()
+    thread.join(timeout=300)
+    assert len(results) == 1 and "eval/success_rate" in results[0]
+    assert signal.getsignal(signal.SIGTERM) is before
