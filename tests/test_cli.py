@@ -1,20 +1,15 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from .conftest import DATA
+from .nrt_cli import nrt, nrt_process
 
 
-def nrt(*args):
-    return subprocess.run([sys.executable, "-m", "torchrl_nrt.cli", *args], capture_output=True, text=True, timeout=120)
-
-
-def test_check_prints_the_summary():
-    result = nrt("check", str(DATA / "halfcheetah_a3.rm"))
+def test_check_prints_the_summary():  # the command as a program: its own process, exit status 0
+    result = nrt_process("check", str(DATA / "halfcheetah_a3.rm"))
     assert result.returncode == 0, result.stderr
     assert "initial state:   0" in result.stdout
     assert "terminal states: [5]" in result.stdout
@@ -61,8 +56,8 @@ def test_check_bad_file_exits_1_with_the_line(tmp_path, text, message):
     assert message in result.stderr
 
 
-def test_check_missing_file(tmp_path):
-    result = nrt("check", str(tmp_path / "absent.rm"))
+def test_check_missing_file(tmp_path):  # its own process, exit status 1
+    result = nrt_process("check", str(tmp_path / "absent.rm"))
     assert result.returncode == 1
     assert result.stderr.strip() == f"error: no such file: {tmp_path / 'absent.rm'}"
 

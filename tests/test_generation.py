@@ -9,7 +9,6 @@ import json
 import os
 import socket
 import subprocess
-import sys
 import time
 
 import pytest
@@ -44,6 +43,7 @@ from torchrl_nrt.transforms import LabelingTransform
 from torchrl_nrt.translation import is_rm_isomorphic, match
 
 from .conftest import DATA
+from .nrt_cli import nrt_process
 
 GEN = DATA / "generation"
 ENDPOINT = "/v1/chat/completions"
@@ -385,11 +385,8 @@ def test_load_generated_rejects_a_labeler_that_does_not_fit(tmp_path):
 # ---------------------------------------------------------------- the CLI
 
 
-def nrt(*args: str) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if "proxy" not in k.lower()}
-    return subprocess.run(
-        [sys.executable, "-m", "torchrl_nrt.cli", *args], capture_output=True, text=True, timeout=120, env=env
-    )
+def nrt(*args: str) -> subprocess.CompletedProcess:  # its own process, without the proxy variables
+    return nrt_process(*args, env={k: v for k, v in os.environ.items() if "proxy" not in k.lower()})
 
 
 KEYS = ["--key", "x_position=the robot's x coordinate (m)", "--key", "reward_ctrl", "--key", "observation:17"]

@@ -3,8 +3,6 @@ from __future__ import annotations
 import json
 import math
 import random
-import subprocess
-import sys
 import warnings
 
 import networkx as nx
@@ -31,6 +29,7 @@ from torchrl_nrt.translation.artifact import SourceArtifact
 from torchrl_nrt.translation.matching import state_kinds, transition_graph
 from torchrl_nrt.translation.potentials import ProductValues, machine_values, potentials_from_rollout
 
+from .nrt_cli import nrt
 from .strategies import machines
 
 MUJOCO = ["SparseHalfCheetah", "SparseHopper", "SparseCheetahDMC"]  # the A.3 machine (SparseAnt: eight checkpoints)
@@ -322,10 +321,6 @@ def test_artifact_round_trip_and_errors(tmp_path):
     bad.write_text(json.dumps({"format": "something/9"}))
     with pytest.raises(NRTError, match=r"not a source artifact \(format 'something/9'"):
         SourceArtifact.load(bad)
-
-
-def nrt(*args):
-    return subprocess.run([sys.executable, "-m", "torchrl_nrt.cli", *args], capture_output=True, text=True, timeout=120)
 
 
 def machine_file(name):
