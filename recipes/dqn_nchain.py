@@ -33,6 +33,7 @@ from utils_common import (
     load_config,
     make_collector,
     make_run_dir,
+    next_multiple,
     resume,
     setup_torch,
 )
@@ -97,7 +98,7 @@ def main(argv: list[str]) -> dict[str, float]:
     run = RunRecord(cfg, run_dir, exp_name, frames, state, saved_buffer)  # logger, results file, checkpoints, curve
     warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
     updates = 0
-    next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
+    next_eval, next_ckpt = next_multiple(frames, cfg.eval.interval), next_multiple(frames, cfg.checkpoint.every)
     visited = torch.zeros(num_states, dtype=torch.bool)
     bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
 
@@ -127,10 +128,10 @@ def main(argv: list[str]) -> dict[str, float]:
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluate())
             run.evaluated(frames, metrics, echo=False)
-            next_eval += cfg.eval.interval
+            next_eval = next_multiple(frames, cfg.eval.interval)
         if frames >= next_ckpt:
             run.checkpoint(frames)
-            next_ckpt += cfg.checkpoint.every
+            next_ckpt = next_multiple(frames, cfg.checkpoint.every)
         run.log(metrics, frames)
         bar.update(data.numel())
         bar.set_postfix(success=metrics.get("eval/success_rate", "-"), eps=round(float(greedy.eps), 3), refresh=False)

@@ -30,6 +30,7 @@ from utils_common import (
     load_config,
     make_collector,
     make_run_dir,
+    next_multiple,
     resume,
     setup_torch,
 )
@@ -96,8 +97,8 @@ def main(argv: list[str]) -> dict[str, float]:
     mini_batches = cfg.collector.frames_per_batch // cfg.loss.mini_batch_size
     total_updates = cfg.collector.total_frames // cfg.collector.frames_per_batch * cfg.loss.ppo_epochs * mini_batches
     updates = frames // cfg.collector.frames_per_batch * cfg.loss.ppo_epochs * mini_batches  # a resumed run goes on
-    next_eval = cfg.eval.first if frames < cfg.eval.first else (frames // cfg.eval.interval + 1) * cfg.eval.interval
-    next_ckpt = frames + (cfg.checkpoint.every or remaining + 1)
+    next_eval = cfg.eval.first if frames < cfg.eval.first else next_multiple(frames, cfg.eval.interval)
+    next_ckpt = next_multiple(frames, cfg.checkpoint.every)
     visited = torch.zeros(num_states, dtype=torch.bool)
     bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
 
@@ -119,10 +120,10 @@ def main(argv: list[str]) -> dict[str, float]:
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluation(cfg, eval_env, actor, accepting))
             run.evaluated(frames, metrics)
-            next_eval = (frames // cfg.eval.interval + 1) * cfg.eval.interval
+            next_eval = next_multiple(frames, cfg.eval.interval)
         if frames >= next_ckpt:
             run.checkpoint(frames)
-            next_ckpt += cfg.checkpoint.every
+            next_ckpt = next_multiple(frames, cfg.checkpoint.every)
         run.log(metrics, frames)
         bar.update(data.numel())
         bar.set_postfix(

@@ -31,6 +31,7 @@ from utils_common import (
     load_config,
     make_collector,
     make_run_dir,
+    next_multiple,
     replay_buffer,
     resume,
     setup_torch,
@@ -104,7 +105,7 @@ def main(argv: list[str]) -> dict[str, float]:
     run = RunRecord(cfg, run_dir, exp_name, frames, state, saved_buffer)  # logger, results file, checkpoints, curve
     warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
     updates = 0
-    next_eval, next_ckpt = frames + cfg.eval.interval, frames + (cfg.checkpoint.every or remaining + 1)
+    next_eval, next_ckpt = next_multiple(frames, cfg.eval.interval), next_multiple(frames, cfg.checkpoint.every)
     visited = torch.zeros(num_states, dtype=torch.bool)
     bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
 
@@ -136,10 +137,10 @@ def main(argv: list[str]) -> dict[str, float]:
         if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
             metrics.update(evaluation(cfg, eval_env, actor, accepting))
             run.evaluated(frames, metrics)
-            next_eval += cfg.eval.interval
+            next_eval = next_multiple(frames, cfg.eval.interval)
         if frames >= next_ckpt:
             run.checkpoint(frames)
-            next_ckpt += cfg.checkpoint.every
+            next_ckpt = next_multiple(frames, cfg.checkpoint.every)
         run.log(metrics, frames)
         bar.update(data.numel())
         bar.set_postfix(

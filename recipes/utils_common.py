@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import math
 import os
 import re
 import shutil
@@ -322,6 +323,22 @@ def resume(cfg: Config, state: dict[str, Any], buffer: ReplayBuffer | None = Non
     held = f" (buffer {'restored' if restored else 'empty'})" if buffer is not None else ""
     print(f"resumed from {cfg.checkpoint.resume} at {frames} frames{held}")
     return frames
+
+
+def next_multiple(frames: int, every: int) -> int | float:
+    """The first multiple of ``every`` after ``frames``: when a recipe next evaluates or checkpoints.
+
+    The schedule counts from frame 0, so a run resumed from a checkpoint taken between two
+    evaluations (a stop on ``SIGTERM``) evaluates and checkpoints on the same frames as an
+    uninterrupted one. ``every=0`` gives ``math.inf``: never (``checkpoint.every=0``).
+
+    Examples:
+        >>> next_multiple(0, 25000), next_multiple(178000, 25000), next_multiple(200000, 25000)
+        (25000, 200000, 225000)
+        >>> next_multiple(178000, 0)
+        inf
+    """
+    return (frames // every + 1) * every if every else math.inf
 
 
 def append_result(path: Path, row: dict[str, Any]) -> None:

@@ -128,31 +128,32 @@ def signal_at_log(monkeypatch, utils_common, at_frames: int, times: int) -> None
 
 def test_sac_ant_stops_with_a_checkpoint_on_sigterm(recipes, tmp_path, monkeypatch, capsys):
     """SIGTERM during a batch: the loop ends after it, the checkpoint holds its frames, the handlers are put back,
-    and a resume plays the rest."""
+    and a resume plays the rest, evaluating on the frames an uninterrupted run evaluates on."""
     import signal
 
     import sac_ant
     import utils_common
 
     before = signal.getsignal(signal.SIGTERM)
-    signal_at_log(monkeypatch, utils_common, at_frames=200, times=1)
-    assert sac_ant.main([*SAC_STOP, f"logger.dir={tmp_path}"]) == {}  # no final evaluation
+    signal_at_log(monkeypatch, utils_common, at_frames=300, times=1)
+    every_200 = [*SAC_STOP, "collector.total_frames=600", "eval.interval=200", f"logger.dir={tmp_path}"]
+    assert sac_ant.main(every_200) == {}  # no final evaluation
     run = tmp_path / "SparseHopper-sac-nrt-reward-s0"
     assert signal.getsignal(signal.SIGTERM) is before
     ckpt = run / "checkpoint.pt"
-    assert torch.load(ckpt, weights_only=False)["frames"] == 200
+    assert torch.load(ckpt, weights_only=False)["frames"] == 300
     said = capsys.readouterr().out
-    assert f"SIGTERM: stopped at 200 of 400 frames; checkpoint: {ckpt}; to go on, rerun with " in said
+    assert f"SIGTERM: stopped at 300 of 600 frames; checkpoint: {ckpt}; to go on, rerun with " in said
     assert f"checkpoint.resume={ckpt}" in said
     rows = [json.loads(line)["frames"] for line in (run / "results.jsonl").read_text().splitlines()]
-    assert rows == [100, 200]
+    assert rows == [200]
 
     monkeypatch.undo()
     monkeypatch.syspath_prepend(str(RECIPES))
-    final = sac_ant.main([*SAC_STOP, f"logger.dir={tmp_path}", f"checkpoint.resume={ckpt}"])
+    final = sac_ant.main([*every_200, f"checkpoint.resume={ckpt}"])
     rows = [json.loads(line)["frames"] for line in (run / "results.jsonl").read_text().splitlines()]
-    assert rows == [100, 200, 300, 400] and "eval/success_rate" in final
-    assert torch.load(ckpt, weights_only=False)["frames"] == 400
+    assert rows == [200, 400, 600] and "eval/success_rate" in final  # on the schedule from frame 0, not from 300
+    assert torch.load(ckpt, weights_only=False)["frames"] == 600
 
 
 def test_a_second_sigterm_goes_to_the_handler_found_before(recipes, tmp_path, monkeypatch):
