@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 import subprocess
 import sys
 from collections.abc import Mapping
@@ -32,7 +31,7 @@ def nrt(*args: str) -> subprocess.CompletedProcess:
 
 
 def nrt_process(*args: str, env: Mapping[str, str] | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ if env is None else env)
+    """``env``: the process's environment variables (``None``: this process's)."""
     return subprocess.run(
         [sys.executable, "-m", "torchrl_nrt.cli", *args], capture_output=True, text=True, timeout=120, env=env
     )
