@@ -3,6 +3,8 @@ from __future__ import annotations
 import json
 import math
 import random
+import subprocess
+import sys
 import warnings
 
 import networkx as nx
@@ -59,6 +61,24 @@ def assert_valid(source, target, state_map, kind):
     for u, v in small.edges:
         inner = large.subgraph((set(large) - image) | {m[u], m[v]})
         assert nx.has_path(inner, m[u], m[v]), f"edge {u}->{v} is not a path {m[u]}->{m[v]}"
+
+
+def test_matching_loads_without_torchrl_and_every_name_resolves():
+    code = (
+        "import sys\n"
+        "from torchrl_nrt.translation import match\n"
+        "assert 'torchrl' not in sys.modules, 'matching imported torchrl'\n"
+        "import torchrl_nrt.translation as t\n"
+        "assert all(getattr(t, n) is not None for n in t.__all__)\n"
+        "assert set(t.__all__) <= set(dir(t))\n"
+        "try:\n"
+        "    t.no_such_name\n"
+        "except AttributeError as e:\n"
+        "    print(e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "module 'torchrl_nrt.translation' has no attribute 'no_such_name'"
 
 
 # ---------------------------------------------------------------- the paper's pairs
