@@ -22,7 +22,7 @@ from pathlib import Path
 
 from torchrl_nrt.envs import env_spec, list_envs, make_env
 from torchrl_nrt.translation.artifact import SourceArtifact
-from torchrl_nrt.translation.potentials import potentials_from_rollout
+from torchrl_nrt.translation.estimates import potentials_from_rollout
 from torchrl_nrt.translation.tabular import TabularQ
 
 

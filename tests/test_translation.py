@@ -28,8 +28,9 @@ from torchrl_nrt.translation import (
     translate,
 )
 from torchrl_nrt.translation.artifact import SourceArtifact
+from torchrl_nrt.translation.estimates import ProductValues, potentials_from_rollout
 from torchrl_nrt.translation.matching import state_kinds, transition_graph
-from torchrl_nrt.translation.potentials import ProductValues, machine_values, potentials_from_rollout
+from torchrl_nrt.translation.potentials import machine_values
 
 from .nrt_cli import nrt
 from .strategies import machines
@@ -63,11 +64,12 @@ def assert_valid(source, target, state_map, kind):
         assert nx.has_path(inner, m[u], m[v]), f"edge {u}->{v} is not a path {m[u]}->{m[v]}"
 
 
-def test_matching_loads_without_torchrl_and_every_name_resolves():
+def test_matching_and_translation_load_without_torchrl_and_every_name_resolves():
     code = (
         "import sys\n"
-        "from torchrl_nrt.translation import match\n"
-        "assert 'torchrl' not in sys.modules, 'matching imported torchrl'\n"
+        "from torchrl_nrt.translation import SourceArtifact, match, translate\n"
+        "loaded = sorted({'torchrl', 'tensordict'} & set(sys.modules))\n"
+        "assert not loaded, f'matching and translation imported {loaded}'\n"
         "import torchrl_nrt.translation as t\n"
         "assert all(getattr(t, n) is not None for n in t.__all__)\n"
         "assert set(t.__all__) <= set(dir(t))\n"

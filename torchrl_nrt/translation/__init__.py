@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from torchrl_nrt.translation.artifact import SourceArtifact
+    from torchrl_nrt.translation.estimates import ProductValues, potentials_from_rollout
     from torchrl_nrt.translation.matching import (
         MatchError,
         RMMatch,
@@ -28,7 +29,7 @@ if TYPE_CHECKING:
         rm_homomorphism,
         rm_isomorphism,
     )
-    from torchrl_nrt.translation.potentials import Potentials, ProductValues, machine_values, potentials_from_rollout
+    from torchrl_nrt.translation.potentials import Potentials, machine_values
     from torchrl_nrt.translation.tabular import TabularQ
     from torchrl_nrt.translation.translator import SHAPINGS, translate
 
@@ -45,9 +46,9 @@ _HOMES = {
     "rm_homomorphism": "matching",
     "rm_isomorphism": "matching",
     "Potentials": "potentials",
-    "ProductValues": "potentials",
+    "ProductValues": "estimates",
     "machine_values": "potentials",
-    "potentials_from_rollout": "potentials",
+    "potentials_from_rollout": "estimates",
     "TabularQ": "tabular",
     "SHAPINGS": "translator",
     "translate": "translator",
