@@ -1,7 +1,8 @@
 """Reward translation: source potentials, machine matching and translated reward tables.
 
-The names load on first use (PEP 562), so ``from torchrl_nrt.translation import match`` imports
-the matching module alone (networkx, not TorchRL): the ``nrt match`` command stays quick.
+The names load on first use (PEP 562): ``match``, ``translate`` and ``SourceArtifact`` import
+neither TorchRL nor tensordict (only :mod:`~torchrl_nrt.translation.estimates` and
+:mod:`~torchrl_nrt.translation.tabular` do), so ``nrt match`` and ``nrt translate`` stay quick.
 
 Examples:
     >>> from torchrl_nrt.translation import match
