@@ -3,7 +3,10 @@
 #   python recipes/sac_ant.py variant=sac env.name=SparseHalfCheetah collector.total_frames=200000 seed=1
 # The reward translation (nrt) and logger sections are in config_shared.yaml; this file overrides them where it sets them.
 
-variant: sac-nrt-reward      # sac (sparse reward only) | sac-nrt-reward (reward + translated δ, Eq. 3)
+variant: sac-nrt-reward      # sac (sparse reward only) | sac-nrt-reward (reward + translated δ, Eq. 3) |
+                             # sac-crm | sac-nrt-crm (the same two with counterfactual replay; actor and critic
+                             # see the RM state; buffer.batch_size stored steps, each replayed from every
+                             # non-terminal RM state)
 seed: 0                      # torch and env seed
 threads: 1                   # torch intra-op threads (null: torch's default); 1 is the fastest measured here (docs/benchmarks.md)
 compile: true                # torch.compile the collector's policy (the loss stays eager: compiled, it measured slower; docs/benchmarks.md)
