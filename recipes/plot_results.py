@@ -47,18 +47,27 @@ COLOURS: dict[str, str] = {
 }  # fmt: skip
 
 
-#: line styles of :func:`plot_runs`, one per run of ten colours, so a panel's variants stay distinct past ten
+#: line styles of :func:`plot_runs`, one per run of twenty colours, so a panel's variants stay distinct past twenty
 LINE_STYLES: tuple[str, ...] = ("-", "--", ":", "-.")
 
 
 def line_style(index: int) -> dict[str, str]:
-    """Colour and line style of the ``index``-th variant of a :func:`plot_runs` panel, distinct for 40 variants.
+    """Colour and line style of the ``index``-th variant of a :func:`plot_runs` panel, distinct for 80 variants.
+
+    The colours are matplotlib's ``tab20``: its ten dark shades first (the default cycle's), then
+    its ten light ones, each twenty with the next of :data:`LINE_STYLES`.
 
     Example:
         >>> line_style(0), line_style(10)
-        ({'color': 'C0', 'linestyle': '-'}, {'color': 'C0', 'linestyle': '--'})
+        ({'color': '#1f77b4', 'linestyle': '-'}, {'color': '#aec7e8', 'linestyle': '-'})
+        >>> line_style(20)
+        {'color': '#1f77b4', 'linestyle': '--'}
     """
-    return {"color": f"C{index % 10}", "linestyle": LINE_STYLES[index // 10 % len(LINE_STYLES)]}
+    from matplotlib import colormaps, colors
+
+    shade = (index % 10) * 2 + index // 10 % 2  # tab20 pairs a dark shade (even) with its light one (odd)
+    style = LINE_STYLES[index // 20 % len(LINE_STYLES)]
+    return {"color": colors.to_hex(colormaps["tab20"](shade)), "linestyle": style}
 
 
 def read_rows(paths: Iterable[Path]) -> list[dict]:
