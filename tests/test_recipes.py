@@ -329,3 +329,50 @@ def test_ppo_ant_stops_with_a_checkpoint_on_sigterm(tmp_path):
     assert f"SIGTERM: stopped at {frames} of {total} frames; checkpoint: {checkpoint}; " in stdout
     assert f"to go on, rerun with checkpoint.resume={checkpoint}" in stdout
     assert all(json.loads(line)["frames"] <= frames for line in (run / "results.jsonl").read_text().splitlines())
+
+
+def test_evaluation_table_lists_every_evaluation_of_a_run(tmp_path):
+    """One row per logged eval metric, the last value per frame count (a resumed run's), the first >= 0.8 in bold;
+    a missing run or an empty frame range is named."""
+
+    def write(run: str, scalars: dict[str, list[tuple[int, float]]]) -> Path:
+        for name, rows in scalars.items():
+            path = tmp_path / run / run / "scalars" / f"{name}.csv"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text("".join(f"{f},{v}\n" for f, v in rows), encoding="utf-8")
+        return tmp_path / run
+
+    # frames 50 logged twice: the stopped run's value, then the resumed run's (the one to keep)
+    a = write("SparseAnt-sac-s0", {
+        "eval/success_rate": [(25, 0.0), (50, 0.3), (50, 0.9), (75, 1.0)],
+        "eval/return": [(25, -1411.3), (50, 0.0), (50, 999.84), (75, -0.04)],
+        "eval/final_rm_state": [(25, 1.0), (50, 8.0), (75, 8.96)],
+        "train/success_rate": [(1, 0.5)],
+    })  # fmt: skip
+    b = write("SparseAnt-sac-s1", {"eval/success_rate": [(25, 0.0), (50, 0.0), (75, 0.0)]})
+
+    def table(*args: str) -> subprocess.CompletedProcess:
+        command = [sys.executable, str(RECIPES / "evaluation_table.py"), *args]
+        return subprocess.run(command, capture_output=True, text=True, timeout=60)
+
+    one = table(str(a), "--states", "9")
+    assert one.returncode == 0, one.stderr
+    assert one.stdout.splitlines() == [
+        "| | evaluations |",
+        "|---|---|",
+        "| deterministic success | 0.0 / **0.9** / 1.0 |",
+        "| evaluation return | −1,411 / 1,000 / 0.0 |",
+        "| mean final RM state (of 9) | 1.0 / 8.0 / 9.0 |",
+    ]
+    both = table(str(a), str(b), "--to", "50")
+    assert both.returncode == 0, both.stderr
+    lines = both.stdout.splitlines()
+    assert lines[:3] == ["| seed | | evaluations |", "|---:|---|---|", "| 0 | deterministic success | 0.0 / **0.9** |"]
+    assert lines[-1] == "| 1 | deterministic success | 0.0 at all 2 |"
+
+    empty = table(str(a), "--from", "100")
+    assert empty.returncode != 0 and f"run {str(a)!r} has no evaluation between 100 and" in empty.stderr
+    missing = table(str(tmp_path / "nope-s0"))
+    assert missing.returncode != 0 and "has no scalar 'eval/success_rate'" in missing.stderr
+    unnamed = table(str(a), str(write("other", {"eval/success_rate": [(25, 0.0)]})))
+    assert unnamed.returncode != 0 and "run folder 'other' does not end in -s<seed>" in unnamed.stderr
