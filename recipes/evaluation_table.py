@@ -11,7 +11,7 @@ when the folders differ only in it, else the folder's name.
 in the run folders.
 
 A run resumed from a checkpoint logs again the frames after it; the table takes the last value
-logged at each frame count (the resumed run's).
+logged at each frame count (the resumed run's; ``plot_scalars.read_scalar``).
 
 Run::
 
@@ -34,16 +34,6 @@ METRICS = (  # (row label, scalar, kind)
     ("mean final RM state", "eval/final_rm_state", "rate"),
     ("deterministic episodes ended by a fall", "eval/termination_rate", "rate"),
 )
-
-
-def last_per_frame(frames: list[int], values: list[float]) -> dict[int, float]:
-    """The last value logged at each frame count, in frame order.
-
-    >>> last_per_frame([25, 50, 40, 50], [0.1, 0.2, 0.3, 0.4])
-    {25: 0.1, 40: 0.3, 50: 0.4}
-    """
-    last = dict(zip(frames, values, strict=True))
-    return {f: last[f] for f in sorted(last)}
 
 
 def cell(value: float, kind: str) -> str:
@@ -116,7 +106,7 @@ def run_table(run_dir: Path, *, states: int | None, low: int, high: int) -> list
             if name == "eval/success_rate":
                 raise
             continue
-        values = {f: v for f, v in last_per_frame(*read_scalar(path)).items() if low <= f <= high}
+        values = {f: v for f, v in zip(*read_scalar(path), strict=True) if low <= f <= high}
         if not values:
             raise ValueError(f"run {str(run_dir)!r} has no evaluation between {low:,} and {high:,} frames")
         if name == "eval/final_rm_state" and states is not None:

@@ -35,13 +35,23 @@ def scalar_file(run_dir: Path, name: str) -> Path:
 
 
 def read_scalar(path: Path) -> tuple[list[int], list[float]]:
-    """The ``frames`` and ``values`` columns of one scalar file."""
-    frames, values = [], []
+    """The ``frames`` and ``values`` of one scalar file, in frame order, the last value logged at each frame count.
+
+    A run resumed from a checkpoint logs again the frames after it (the continuation that was
+    stopped before its next checkpoint logged them first): the resumed run's values are kept.
+
+    >>> import tempfile
+    >>> path = Path(tempfile.mkdtemp()) / "success_rate.csv"
+    >>> _ = path.write_text("25,0.1\\n50,0.2\\n40,0.3\\n50,0.4\\n")
+    >>> read_scalar(path)
+    ([25, 40, 50], [0.1, 0.3, 0.4])
+    """
+    last: dict[int, float] = {}
     with path.open(encoding="utf-8") as f:
         for row in csv.reader(f):
-            frames.append(int(float(row[0])))
-            values.append(float(row[1]))
-    return frames, values
+            last[int(float(row[0]))] = float(row[1])
+    frames = sorted(last)
+    return frames, [last[f] for f in frames]
 
 
 def smooth(values: list[float], window: int) -> list[float]:
