@@ -1,10 +1,11 @@
 """Markdown table of every evaluation of runs, from the CSV logger's eval scalars (``logger.backend=csv``).
 
 One row per metric, the evaluations across (in frame order, `` / ``-separated): deterministic
-success (the first ≥ 0.8 in bold), sampled-action success, evaluation return, mean final RM state
-and the share of deterministic episodes the env ended without success (``eval/termination_rate``:
-for the MuJoCo robots, a fall) — the per-evaluation tables of ``docs/results/README.md``. A metric
-the run did not log is left out; a row whose evaluations are all equal reads ``0.0 at all 12``.
+success (the first ≥ 0.8, ``success_levels.SUCCESS``, in bold), sampled-action success,
+evaluation return, mean final RM state and the share of deterministic episodes the env ended
+without success (``eval/termination_rate``: for the MuJoCo robots, a fall) — the per-evaluation
+tables of ``docs/results/README.md``. A metric the run did not log is left out; a row whose
+evaluations are all equal reads ``0.0 at all 12``.
 With several runs, a leading column names each: its seed (the run folder's ``-s<seed>`` suffix)
 when the folders differ only in it, else the folder's name.
 ``docs/results/results.json`` keeps only success and return per evaluation; the other metrics are
@@ -26,6 +27,7 @@ import re
 from pathlib import Path
 
 from plot_scalars import read_scalar, scalar_file
+from success_levels import SUCCESS, first_at
 
 METRICS = (  # (row label, scalar, kind)
     ("deterministic success", "eval/success_rate", "rate"),
@@ -59,7 +61,7 @@ def evaluations(values: dict[int, float], kind: str, *, bold_from: float | None 
     cells = [cell(v, kind) for v in values.values()]
     if len(cells) > 1 and len(set(cells)) == 1:
         return f"{cells[0]} at all {len(cells)}"
-    first = next((i for i, v in enumerate(values.values()) if bold_from is not None and v >= bold_from), None)
+    first = None if bold_from is None else first_at(list(values.values()), bold_from)
     return " / ".join(f"**{c}**" if i == first else c for i, c in enumerate(cells))
 
 
@@ -111,7 +113,7 @@ def run_table(run_dir: Path, *, states: int | None, low: int, high: int) -> list
             raise ValueError(f"run {str(run_dir)!r} has no evaluation between {low:,} and {high:,} frames")
         if name == "eval/final_rm_state" and states is not None:
             label = f"{label} (of {states})"
-        rows.append((label, evaluations(values, kind, bold_from=0.8 if name == "eval/success_rate" else None)))
+        rows.append((label, evaluations(values, kind, bold_from=SUCCESS if name == "eval/success_rate" else None)))
     return rows
 
 

@@ -3,10 +3,10 @@
 One line per (task, variant) of the shipped defaults (the variants of
 ``plot_results.HEADLINE_VARIANTS``, rows without a ``/tag``): the seeds, the frames of the longest
 run, the frames at which each seed first reached ≥ 0.8 deterministic success ("never" when it did
-not), how many seeds held it (no later evaluation below 0.6 and a final ≥ 0.8) and the mean final
-success. ``--write`` puts the full table into ``docs/results/README.md`` and the main-job rows
-(sparse MuJoCo tasks) into ``README.md``, between the ``<!-- results-table -->`` markers; a test
-checks that both match the JSON.
+not), how many seeds held it (no later evaluation below 0.6 and a final ≥ 0.8; the levels of
+``success_levels.py``) and the mean final success. ``--write`` puts the full table into
+``docs/results/README.md`` and the main-job rows (sparse MuJoCo tasks) into ``README.md``, between
+the ``<!-- results-table -->`` markers; a test checks that both match the JSON.
 
 Run::
 
@@ -21,6 +21,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from plot_results import HEADLINE_VARIANTS, read_rows
+from success_levels import SUCCESS, first_at, held
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results" / "results.json"
@@ -42,19 +43,15 @@ def runs_of(rows: list[dict]) -> dict[tuple[str, str], dict[int, list[dict]]]:
     return runs
 
 
-def first_success(rows: list[dict], level: float = 0.8) -> int | None:
-    """Frames of the first evaluation at ≥ ``level``."""
-    return next((r["frames"] for r in rows if r["eval_success_rate"] >= level), None)
+def rates(rows: list[dict]) -> list[float]:
+    """The deterministic success rates of a run's rows, in their order."""
+    return [r["eval_success_rate"] for r in rows]
 
 
-def held(rows: list[dict]) -> bool:
-    """≥ 0.8 reached, no later evaluation below 0.6, final ≥ 0.8."""
-    first = next((i for i, r in enumerate(rows) if r["eval_success_rate"] >= 0.8), None)
-    return (
-        first is not None
-        and min(r["eval_success_rate"] for r in rows[first:]) >= 0.6
-        and rows[-1]["eval_success_rate"] >= 0.8
-    )
+def first_success(rows: list[dict]) -> int | None:
+    """Frames of the first evaluation at ≥ ``success_levels.SUCCESS`` (rows sorted by frames)."""
+    first = first_at(rates(rows))
+    return None if first is None else rows[first]["frames"]
 
 
 def table(rows: list[dict], tasks: tuple[str, ...] = TASK_ORDER) -> str:
@@ -62,7 +59,8 @@ def table(rows: list[dict], tasks: tuple[str, ...] = TASK_ORDER) -> str:
     order = [v for variants in HEADLINE_VARIANTS.values() for v in variants]
     runs = runs_of(rows)
     lines = [
-        "| task | variant | seeds | frames | first ≥ 0.8, per seed | seeds holding ≥ 0.8 | mean final success |",
+        f"| task | variant | seeds | frames | first ≥ {SUCCESS}, per seed | seeds holding ≥ {SUCCESS} "
+        "| mean final success |",
         "|---|---|---:|---:|---|---:|---:|",
     ]
     for task in tasks:
@@ -75,7 +73,7 @@ def table(rows: list[dict], tasks: tuple[str, ...] = TASK_ORDER) -> str:
                 ", ".join(str(s) for s in sorted(seeds)),
                 f"{max(r[-1]['frames'] for r in seeds.values()):,}",
                 " / ".join("never" if f is None else f"{f:,}" for f in firsts),
-                f"{sum(held(r) for r in seeds.values())} of {len(seeds)}",
+                f"{sum(held(rates(r)) for r in seeds.values())} of {len(seeds)}",
                 f"{sum(r[-1]['eval_success_rate'] for r in seeds.values()) / len(seeds):.2f}",
             ]
             lines.append("| " + " | ".join(cells) + " |")

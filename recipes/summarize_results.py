@@ -18,28 +18,27 @@ from collections import defaultdict
 from pathlib import Path
 
 from plot_results import read_rows
+from success_levels import SUCCESS, first_at
 
 DEFAULT = Path(__file__).resolve().parent.parent / "docs" / "results" / "results.json"
 HEADER = (
-    "| variant | seed | frames | first ≥ 0.5 | first ≥ 0.8 | lowest after first ≥ 0.8 | later evaluations ≥ 0.5 "
+    f"| variant | seed | frames | first ≥ 0.5 | first ≥ {SUCCESS} | lowest after first ≥ {SUCCESS} "
+    "| later evaluations ≥ 0.5 "
     "| final success | final return | best (first at) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
 )
 
 
-def first_at(rows: list[dict], level: float) -> int | None:
-    """Index of the first row with success ≥ ``level``."""
-    return next((i for i, r in enumerate(rows) if r["eval_success_rate"] >= level), None)
-
-
 def best(rows: list[dict]) -> str:
     """The best success and the frames of the first evaluation that reached it (only the level when 0)."""
-    top = max(r["eval_success_rate"] for r in rows)
-    return f"{top:.1f} ({rows[first_at(rows, top)]['frames']:,})" if top > 0 else f"{top:.1f}"
+    rates = [r["eval_success_rate"] for r in rows]
+    top = max(rates)
+    return f"{top:.1f} ({rows[first_at(rates, top)]['frames']:,})" if top > 0 else f"{top:.1f}"
 
 
 def line(variant: str, seed: int, rows: list[dict]) -> str:
     """The table line of one run (rows sorted by frames)."""
-    half, high = first_at(rows, 0.5), first_at(rows, 0.8)
+    rates = [r["eval_success_rate"] for r in rows]
+    half, high = first_at(rates, 0.5), first_at(rates, SUCCESS)
     later = rows[half + 1 :] if half is not None else []
     share = f"{sum(r['eval_success_rate'] >= 0.5 for r in later) / len(later):.2f}" if later else "—"
     lowest = f"{min(r['eval_success_rate'] for r in rows[high:]):.1f}" if high is not None else "—"
