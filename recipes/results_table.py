@@ -21,7 +21,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from plot_results import HEADLINE_VARIANTS, read_rows
-from success_levels import SUCCESS, first_at, held
+from success_levels import SUCCESS, first_at, held, success_rates
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results" / "results.json"
@@ -43,14 +43,9 @@ def runs_of(rows: list[dict]) -> dict[tuple[str, str], dict[int, list[dict]]]:
     return runs
 
 
-def rates(rows: list[dict]) -> list[float]:
-    """The deterministic success rates of a run's rows, in their order."""
-    return [r["eval_success_rate"] for r in rows]
-
-
 def first_success(rows: list[dict]) -> int | None:
     """Frames of the first evaluation at ≥ ``success_levels.SUCCESS`` (rows sorted by frames)."""
-    first = first_at(rates(rows))
+    first = first_at(success_rates(rows))
     return None if first is None else rows[first]["frames"]
 
 
@@ -73,7 +68,7 @@ def table(rows: list[dict], tasks: tuple[str, ...] = TASK_ORDER) -> str:
                 ", ".join(str(s) for s in sorted(seeds)),
                 f"{max(r[-1]['frames'] for r in seeds.values()):,}",
                 " / ".join("never" if f is None else f"{f:,}" for f in firsts),
-                f"{sum(held(rates(r)) for r in seeds.values())} of {len(seeds)}",
+                f"{sum(held(success_rates(r)) for r in seeds.values())} of {len(seeds)}",
                 f"{sum(r[-1]['eval_success_rate'] for r in seeds.values()) / len(seeds):.2f}",
             ]
             lines.append("| " + " | ".join(cells) + " |")

@@ -16,6 +16,15 @@ SUCCESS = 0.8
 HOLD_FLOOR = 0.6
 
 
+def success_rates(rows: Sequence[dict]) -> list[float]:
+    """The deterministic success rates (``eval_success_rate``) of a run's results rows, in their order.
+
+    >>> success_rates([{"frames": 25, "eval_success_rate": 0.1}, {"frames": 50, "eval_success_rate": 0.9}])
+    [0.1, 0.9]
+    """
+    return [r["eval_success_rate"] for r in rows]
+
+
 def first_at(rates: Sequence[float], level: float = SUCCESS) -> int | None:
     """Index of the first rate ≥ ``level``, ``None`` when none reaches it.
 

@@ -18,7 +18,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from plot_results import read_rows
-from success_levels import SUCCESS, first_at
+from success_levels import SUCCESS, first_at, success_rates
 
 DEFAULT = Path(__file__).resolve().parent.parent / "docs" / "results" / "results.json"
 HEADER = (
@@ -30,18 +30,18 @@ HEADER = (
 
 def best(rows: list[dict]) -> str:
     """The best success and the frames of the first evaluation that reached it (only the level when 0)."""
-    rates = [r["eval_success_rate"] for r in rows]
+    rates = success_rates(rows)
     top = max(rates)
     return f"{top:.1f} ({rows[first_at(rates, top)]['frames']:,})" if top > 0 else f"{top:.1f}"
 
 
 def line(variant: str, seed: int, rows: list[dict]) -> str:
     """The table line of one run (rows sorted by frames)."""
-    rates = [r["eval_success_rate"] for r in rows]
+    rates = success_rates(rows)
     half, high = first_at(rates, 0.5), first_at(rates, SUCCESS)
-    later = rows[half + 1 :] if half is not None else []
-    share = f"{sum(r['eval_success_rate'] >= 0.5 for r in later) / len(later):.2f}" if later else "—"
-    lowest = f"{min(r['eval_success_rate'] for r in rows[high:]):.1f}" if high is not None else "—"
+    later = rates[half + 1 :] if half is not None else []
+    share = f"{sum(rate >= 0.5 for rate in later) / len(later):.2f}" if later else "—"
+    lowest = f"{min(rates[high:]):.1f}" if high is not None else "—"
     cells = [
         variant,
         str(seed),
