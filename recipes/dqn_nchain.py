@@ -23,7 +23,6 @@ import sys
 from pathlib import Path
 
 import torch
-import tqdm
 from tensordict.nn import TensorDictSequential
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
@@ -33,7 +32,6 @@ from utils_common import (
     load_config,
     make_collector,
     make_run_dir,
-    next_multiple,
     resume,
     setup_torch,
 )
@@ -95,12 +93,10 @@ def main(argv: list[str]) -> dict[str, float]:
         # a resume refills with its policy
         init_random_frames=0 if cfg.checkpoint.resume else cfg.collector.init_random_frames,
     )  # fmt: skip
-    run = RunRecord(cfg, run_dir, exp_name, frames, state, saved_buffer)  # logger, results file, checkpoints, curve
+    run = RunRecord(cfg, run_dir, exp_name, frames, state, saved_buffer)  # logger, results, checkpoints, schedule
     warmup = min(cfg.collector.init_random_frames, cfg.buffer.size)  # no updates before the buffer holds this many
     updates = 0
-    next_eval, next_ckpt = next_multiple(frames, cfg.eval.interval), next_multiple(frames, cfg.checkpoint.every)
     visited = torch.zeros(num_states, dtype=torch.bool)
-    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
 
     # ---------------------------------------------------------------- training loop
     for data in collector:
@@ -124,20 +120,12 @@ def main(argv: list[str]) -> dict[str, float]:
         metrics.update(
             {"train/updates": updates, "train/epsilon": float(greedy.eps), "rm/coverage": float(visited.float().mean())}
         )
-        metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})
-        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
+        metrics.update(run.timing(frames))
+        if run.evaluation_due(frames):  # every eval.interval frames; the last evaluation follows the loop
             metrics.update(evaluate())
             run.evaluated(frames, metrics, echo=False)
-            next_eval = next_multiple(frames, cfg.eval.interval)
-        if frames >= next_ckpt:
-            run.checkpoint(frames)
-            next_ckpt = next_multiple(frames, cfg.checkpoint.every)
-        run.log(metrics, frames)
-        bar.update(data.numel())
-        bar.set_postfix(success=metrics.get("eval/success_rate", "-"), eps=round(float(greedy.eps), 3), refresh=False)
-        if run.stop_signal is not None:  # SIGTERM / SIGUSR1 (RunRecord): checkpoint and stop
+        if run.batch_done(frames, data.numel(), metrics, eps=round(float(greedy.eps), 3)):  # a stop signal: leave
             break
-    bar.close()
     collector.shutdown()
     if run.stop_signal is not None:
         return run.stopped(frames)

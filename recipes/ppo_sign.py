@@ -25,7 +25,6 @@ import sys
 from pathlib import Path
 
 import torch
-import tqdm
 from utils_common import (
     RunRecord,
     compile_enabled,
@@ -33,7 +32,6 @@ from utils_common import (
     load_config,
     make_collector,
     make_run_dir,
-    next_multiple,
     resume,
     setup_torch,
 )
@@ -91,14 +89,11 @@ def main(argv: list[str]) -> dict[str, float]:
         cfg, make_train_env, train_env, actor, compile_policy=compiled,
         frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
     )  # fmt: skip
-    run = RunRecord(cfg, run_dir, exp_name, frames, state)  # logger, results file, checkpoints, curve
+    run = RunRecord(cfg, run_dir, exp_name, frames, state, first_eval=cfg.eval.first)  # results, checkpoints, schedule
     mini_batches = cfg.collector.frames_per_batch // cfg.loss.mini_batch_size
     total_updates = cfg.collector.total_frames // cfg.collector.frames_per_batch * cfg.loss.ppo_epochs * mini_batches
     updates = frames // cfg.collector.frames_per_batch * cfg.loss.ppo_epochs * mini_batches  # a resumed run goes on
-    next_eval = cfg.eval.first if frames < cfg.eval.first else next_multiple(frames, cfg.eval.interval)
-    next_ckpt = next_multiple(frames, cfg.checkpoint.every)
     visited = torch.zeros(num_states, dtype=torch.bool)
-    bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
 
     # ---------------------------------------------------------------- training loop
     for data in collector:
@@ -112,22 +107,12 @@ def main(argv: list[str]) -> dict[str, float]:
         metrics.update({f"train/{k}": float(v) for k, v in losses.items() if k.startswith("loss_") or k == "kl_approx"})
         metrics["train/epochs"] = epochs  # fewer than loss.ppo_epochs when loss.target_kl stopped the passes
         metrics.update({"train/lr": optim.param_groups[0]["lr"], "rm/coverage": float(visited.float().mean())})
-        metrics.update({"time/fps": run.progress.fps(frames), "time/elapsed": run.progress.elapsed()})
-        if next_eval <= frames < cfg.collector.total_frames:  # the last evaluation follows the loop
+        metrics.update(run.timing(frames))
+        if run.evaluation_due(frames):  # every eval.interval frames; the last evaluation follows the loop
             metrics.update(evaluation(cfg, eval_env, actor, accepting))
             run.evaluated(frames, metrics)
-            next_eval = next_multiple(frames, cfg.eval.interval)
-        if frames >= next_ckpt:
-            run.checkpoint(frames)
-            next_ckpt = next_multiple(frames, cfg.checkpoint.every)
-        run.log(metrics, frames)
-        bar.update(data.numel())
-        bar.set_postfix(
-            ret=metrics.get("train/episode_reward", float("nan")), success=metrics.get("eval/success_rate", "-")
-        )
-        if run.stop_signal is not None:  # SIGTERM / SIGUSR1 (RunRecord): checkpoint and stop
+        if run.batch_done(frames, data.numel(), metrics):  # checkpoint, logger, bar; a stop signal: leave
             break
-    bar.close()
     collector.shutdown()
     if run.stop_signal is not None:
         return run.stopped(frames)

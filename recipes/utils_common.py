@@ -207,8 +207,11 @@ class Progress:
 class RunRecord:
     """What a training run writes: results rows, logged metrics, checkpoints, the curve and its last lines.
 
-    Created once the models exist (after :func:`resume`); the recipe's loop calls :meth:`evaluated`,
-    :meth:`log` and :meth:`checkpoint`, and :meth:`finish` after the final evaluation.
+    Created once the models exist (after :func:`resume`). It holds the run's schedule: each batch of the
+    recipe's loop adds :meth:`timing` to its metrics, evaluates when :meth:`evaluation_due` says so
+    (then :meth:`evaluated`), and ends with :meth:`batch_done` (the checkpoint when due, the logger,
+    the progress bar); after the loop, :meth:`finish` takes the final evaluation, or :meth:`stopped`
+    writes the checkpoint to resume from.
 
     From its creation to :meth:`finish` or :meth:`stopped`, ``SIGTERM`` and ``SIGUSR1`` (what a
     scheduler sends before it ends a job, e.g. SLURM's ``--signal``) set :attr:`stop_signal`
@@ -223,6 +226,8 @@ class RunRecord:
         frames: frames already done (a resumed run keeps its results rows up to them and appends).
         state: the modules saved in a checkpoint (loss, optimiser, exploration).
         buffer: the replay buffer, saved with the checkpoints (``None``: not saved).
+        first_eval: frames of the first evaluation (``None``: the first multiple of ``eval.interval``);
+            the later ones come every ``eval.interval`` frames, counted from frame 0.
     """
 
     def __init__(
@@ -233,6 +238,7 @@ class RunRecord:
         frames: int,
         state: dict[str, Any],
         buffer: ReplayBuffer | None = None,
+        first_eval: int | None = None,
     ) -> None:
         self.cfg, self.run_dir, self.exp_name, self.state, self.buffer = cfg, run_dir, exp_name, state, buffer
         self.logger = make_logger(cfg, run_dir, exp_name)
@@ -240,6 +246,10 @@ class RunRecord:
         self.curve = run_dir / "learning_curve.png"
         files = {"results": self.results, "curve": self.curve, "checkpoint": run_dir / "checkpoint.pt"}
         self.progress = Progress(cfg.collector.total_frames, frames, files)
+        early = first_eval is not None and frames < first_eval
+        self.next_eval = first_eval if early else next_multiple(frames, cfg.eval.interval)
+        self.next_checkpoint = next_multiple(frames, cfg.checkpoint.every)
+        self.bar = tqdm.tqdm(total=cfg.collector.total_frames, initial=frames, desc=exp_name, mininterval=5.0)
         self.stop_signal: int | None = None  # the stop signal received, if one was
         in_main = threading.current_thread() is threading.main_thread()  # Python handles signals only there
         self._handlers = {sig: signal.signal(sig, self._request_stop) for sig in STOP_SIGNALS} if in_main else {}
@@ -258,6 +268,42 @@ class RunRecord:
         for sig, handler in self._handlers.items():
             signal.signal(sig, handler)
 
+    def timing(self, frames: int) -> dict[str, float]:
+        """``time/fps`` and ``time/elapsed`` at ``frames``, for the batch's metrics."""
+        return {"time/fps": self.progress.fps(frames), "time/elapsed": self.progress.elapsed()}
+
+    def evaluation_due(self, frames: int) -> bool:
+        """Whether the loop evaluates after ``frames`` (then the next one is scheduled).
+
+        Never at ``collector.total_frames`` or after: the final evaluation follows the loop (:meth:`finish`).
+        """
+        if not self.next_eval <= frames < self.cfg.collector.total_frames:
+            return False
+        self.next_eval = next_multiple(frames, self.cfg.eval.interval)
+        return True
+
+    def batch_done(self, frames: int, batch_frames: int, metrics: dict[str, float], **shown: Any) -> bool:
+        """A batch's end: the checkpoint when one is due, ``metrics`` to the logger, the progress bar.
+
+        Args:
+            frames: frames done, this batch's ``batch_frames`` included.
+            batch_frames: the batch's frames (the bar's step).
+            metrics: the batch's metrics (those of an evaluation included).
+            **shown: values the bar shows after the batch's training return (``train/episode_reward``,
+                when an episode ended) and ``success`` (the last evaluation's ``eval/success_rate``).
+
+        Returns:
+            ``True`` when a stop signal came (:attr:`stop_signal`): the loop leaves and calls :meth:`stopped`.
+        """
+        if frames >= self.next_checkpoint:
+            self.checkpoint(frames)
+            self.next_checkpoint = next_multiple(frames, self.cfg.checkpoint.every)
+        self.log(metrics, frames)
+        returns = {"ret": metrics["train/episode_reward"]} if "train/episode_reward" in metrics else {}
+        self.bar.set_postfix(**returns, success=metrics.get("eval/success_rate", "-"), **shown, refresh=False)
+        self.bar.update(batch_frames)
+        return self.stop_signal is not None
+
     def evaluated(self, frames: int, metrics: dict[str, float], *, echo: bool = True) -> None:
         """Appends the results row of an evaluation in ``metrics`` (and prints the progress line)."""
         append_result(self.results, result_row(self.cfg, frames, metrics))
@@ -274,6 +320,7 @@ class RunRecord:
 
     def finish(self, frames: int, final: dict[str, float]) -> dict[str, float]:
         """The final evaluation's row, log entries and checkpoint, the curve, and what to read where."""
+        self.bar.close()
         append_result(self.results, result_row(self.cfg, frames, final))
         self.log(final, frames)
         self.checkpoint(frames)
@@ -292,6 +339,7 @@ class RunRecord:
         Returns:
             An empty dict: the run has no final metrics.
         """
+        self.bar.close()
         path = self.checkpoint(frames)
         if self.results.exists():
             plot_runs([self.results], self.curve, title=self.exp_name)
