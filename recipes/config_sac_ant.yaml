@@ -43,6 +43,7 @@ loss:
   alpha_init: 1.0            # initial entropy temperature (learned, target entropy -dim(A))
   tau: 0.005                 # soft update rate of the delayed Q networks (Polyak averaging)
   utd_ratio: 1.0             # gradient steps per collected frame
+  reward_scale: 1.0          # factor on the training reward (value-target scale): each sampled batch's, in the Q targets
 
 optim:
   lr: 0.0003                 # Adam, actor, Q networks and temperature

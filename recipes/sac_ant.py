@@ -43,6 +43,7 @@ from utils_ppo import (
     policy_key,
     target_machine,
     train_metrics,
+    training_reward,
     uses_crm,
     uses_translation,
 )
@@ -70,6 +71,7 @@ def main(argv: list[str]) -> dict[str, float]:
 
     # ---------------------------------------------------------------- models, loss, optimiser, replay buffer
     actor, actor_net, q_nets = make_sac_models(cfg, train_env)
+    reward_key = "reward" if table is None else "shaped_reward"  # NRT: the translated reward; "reward" stays the task's
     action_space = train_env.full_action_spec_unbatched["action"].space
     loss_module = TanhNormalSACLoss(  # SACLoss's mathematics (two Q nets, delayed Q targets) on the tensors
         actor_net,  # the actor's network to (loc, scale), shared with it
@@ -80,8 +82,7 @@ def main(argv: list[str]) -> dict[str, float]:
         gamma=cfg.loss.gamma,
         alpha_init=cfg.loss.alpha_init,
         loss_function=cfg.loss.loss_function,
-        # NRT: the translated reward; "reward" stays the task's
-        reward_key="reward" if table is None else "shaped_reward",
+        reward_key="train_reward",  # the sampled batch's reward_key times loss.reward_scale (training_reward)
     )
     optim = torch.optim.Adam(loss_module.trainable_parameters(), lr=cfg.optim.lr, fused=True)
     buffer = replay_buffer(cfg, target_machine(cfg)[0], table, crm=uses_crm(cfg.variant))  # *-crm: counterfactual rows
@@ -113,7 +114,9 @@ def main(argv: list[str]) -> dict[str, float]:
         buffer.extend(data.reshape(-1))
         if len(buffer) >= warmup:
             for _ in range(max(int(data.numel() * cfg.loss.utd_ratio), 1)):  # utd_ratio gradient steps per frame
-                out = loss_module(buffer.sample())
+                batch = buffer.sample()
+                training_reward(batch, batch["next", reward_key], cfg, None)  # ("next", "train_reward")
+                out = loss_module(batch)
                 loss = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
                 optim.zero_grad()
                 loss.backward()

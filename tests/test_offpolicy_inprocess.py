@@ -40,6 +40,27 @@ def test_sac_ant_main_in_process(recipes, tmp_path):
     assert torch.load(run / "checkpoint.pt", weights_only=False)["frames"] == 300
 
 
+
+def test_sac_reward_scale_0_trains_the_sparse_and_the_translated_reward_alike(recipes, tmp_path):
+    """With ``loss.reward_scale=0`` no reward reaches the Q targets: ``sac`` (the task's reward) and
+    ``sac-nrt-reward`` (the translated one) then log the same Q losses, batch for batch; at 1 they differ."""
+    import sac_ant
+
+    args = [
+        "collector.total_frames=300", "collector.frames_per_batch=100", "collector.init_random_frames=100",
+        "eval.interval=300", "eval.episodes=1", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.05",
+        "model.hidden=[16]", "logger.backend=csv", f"logger.dir={tmp_path}", "env.name=SparseHopper", "compile=false",
+    ]  # fmt: skip
+    losses = {}
+    for variant in ("sac", "sac-nrt-reward"):
+        for scale in (0, 1):
+            sac_ant.main([*args, f"variant={variant}", f"loss.reward_scale={scale}", f"logger.tag=scale-{scale}"])
+            run = tmp_path / f"SparseHopper-{variant}-scale-{scale}-s0"
+            losses[variant, scale] = scalar(run, "train/loss_qvalue")
+    assert len(losses["sac", 0]) == 3
+    assert losses["sac", 0] == losses["sac-nrt-reward", 0]
+    assert losses["sac", 1] != losses["sac-nrt-reward", 1]
+
 def test_dqn_nchain_main_in_process(recipes, tmp_path):
     import dqn_nchain
 

@@ -134,3 +134,20 @@ def test_soft_update_is_polyak_averaging(utils_sac):
     for new, old, param in zip(loss.target_q_nets.parameters(), before, loss.q_nets.parameters(), strict=True):
         torch.testing.assert_close(new, 0.75 * old + 0.25 * param)
 
+
+
+def test_the_recipe_s_reward_scale_scales_the_q_targets(utils_sac):
+    """``loss.reward_scale`` reaches the targets: terminal rows' targets are the scaled reward, exactly."""
+    import utils_ppo
+    from omegaconf import OmegaConf
+
+    low, high = -torch.ones(N_ACT), torch.ones(N_ACT)
+    _, loss, _ = make_pair(utils_sac, "l2", low, high)
+    loss.reward_key = "train_reward"  # as sac_ant.py builds it
+    batch = make_batch(low, high)
+    batch["next", "terminated"][:] = True
+    utils_ppo.training_reward(batch, batch["next", "reward"], OmegaConf.create({"loss": {"reward_scale": 0.01}}), None)
+    with torch.no_grad():
+        loss.q_nets.apply(lambda m: isinstance(m, nn.Linear) and (m.weight.zero_(), m.bias.zero_()))
+        out = loss(batch)
+    torch.testing.assert_close(out["loss_qvalue"], 2 * (0.01 * batch["next", "reward"]).pow(2).mean())
