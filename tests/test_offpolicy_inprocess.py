@@ -40,7 +40,6 @@ def test_sac_ant_main_in_process(recipes, tmp_path):
     assert torch.load(run / "checkpoint.pt", weights_only=False)["frames"] == 300
 
 
-
 def test_sac_reward_scale_0_trains_the_sparse_and_the_translated_reward_alike(recipes, tmp_path):
     """With ``loss.reward_scale=0`` no reward reaches the Q targets: ``sac`` (the task's reward) and
     ``sac-nrt-reward`` (the translated one) then log the same Q losses, batch for batch; at 1 they differ."""
@@ -60,6 +59,7 @@ def test_sac_reward_scale_0_trains_the_sparse_and_the_translated_reward_alike(re
     assert len(losses["sac", 0]) == 3
     assert losses["sac", 0] == losses["sac-nrt-reward", 0]
     assert losses["sac", 1] != losses["sac-nrt-reward", 1]
+
 
 def test_dqn_nchain_main_in_process(recipes, tmp_path):
     import dqn_nchain

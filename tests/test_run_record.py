@@ -23,8 +23,7 @@ def record(utils_common, tmp_path: Path, frames: int, *overrides: str, first_eva
     cfg = utils_common.load_config(
         RECIPES / "config_ppo_ant.yaml",
         ["collector.total_frames=10240", "eval.interval=4096", "checkpoint.every=3000", "logger.backend=csv",
-         f"logger.dir={tmp_path}",
-         *overrides],
+         f"logger.dir={tmp_path}", *overrides],
         ["ppo-nrt-reward"],
     )  # fmt: skip
     exp_name, run_dir = utils_common.make_run_dir(cfg)

@@ -135,7 +135,6 @@ def test_soft_update_is_polyak_averaging(utils_sac):
         torch.testing.assert_close(new, 0.75 * old + 0.25 * param)
 
 
-
 def test_the_recipe_s_reward_scale_scales_the_q_targets(utils_sac):
     """``loss.reward_scale`` reaches the targets: terminal rows' targets are the scaled reward, exactly."""
     import utils_ppo
