@@ -51,6 +51,7 @@ optim:
 
 model:
   hidden: [256, 256]         # MLP sizes of actor and Q networks (ReLU)
+  q_layer_norm: false        # true: a LayerNorm after each hidden linear layer of the Q networks (before the ReLU)
   default_scale: 1.0         # actor scale = biased softplus with this value at 0
   scale_lb: 0.0001           # lower bound of the actor scale
 

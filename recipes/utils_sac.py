@@ -27,7 +27,8 @@ def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActo
 
     The actor's network maps the policy key to ``(loc, scale)`` (the actor draws from
     ``TanhNormal(loc, scale, low, high)`` of the action spec); each Q network is an MLP on the action
-    and the policy key (concatenated in that order).
+    and the policy key (concatenated in that order), with a ``LayerNorm`` after each hidden linear
+    layer (before its ReLU) when ``model.q_layer_norm`` is true.
     """
     key = policy_key(cfg)  # the observation, or with the RM state one-hot (the *-crm variants)
     n_obs = env.observation_spec[key].shape[-1]
@@ -46,9 +47,14 @@ def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActo
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
         return_log_prob=False,
     )
+    norm = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": n} for n in hidden]}
     q_nets = nn.ModuleList(
-        MLP(in_features=n_obs + n_act, out_features=1, num_cells=hidden, activation_class=nn.ReLU) for _ in range(2)
-    )
+        MLP(
+            in_features=n_obs + n_act, out_features=1, num_cells=hidden, activation_class=nn.ReLU,
+            **(norm if cfg.model.q_layer_norm else {}),
+        )
+        for _ in range(2)
+    )  # fmt: skip
     return actor, actor_net, q_nets
 
 

@@ -22,13 +22,15 @@ def scalar(run: Path, name: str) -> list[tuple[int, float]]:
     return [(int(step), float(value)) for step, value in (line.split(",") for line in text)]
 
 
-def test_sac_ant_main_in_process(recipes, tmp_path):
+@pytest.mark.parametrize("q_layer_norm", ["false", "true"])
+def test_sac_ant_main_in_process(recipes, tmp_path, q_layer_norm):
     import sac_ant
 
     args = [
         "collector.total_frames=300", "collector.frames_per_batch=100", "collector.init_random_frames=100",
         "eval.interval=200", "eval.episodes=2", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.05",
         "model.hidden=[16]", "logger.backend=csv", f"logger.dir={tmp_path}", "env.name=SparseHopper",
+        f"model.q_layer_norm={q_layer_norm}",
     ]  # fmt: skip
     final = sac_ant.main(args)
     run = tmp_path / "SparseHopper-sac-nrt-reward-s0"

@@ -150,3 +150,36 @@ def test_the_recipe_s_reward_scale_scales_the_q_targets(utils_sac):
         loss.q_nets.apply(lambda m: isinstance(m, nn.Linear) and (m.weight.zero_(), m.bias.zero_()))
         out = loss(batch)
     torch.testing.assert_close(out["loss_qvalue"], 2 * (0.01 * batch["next", "reward"]).pow(2).mean())
+
+
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_q_layer_norm_makes_each_hidden_layer_scale_invariant(utils_sac, layer_norm):
+    """``model.q_layer_norm=true``: a positive factor on a hidden linear layer's weight and bias leaves each Q
+    network's values unchanged (a LayerNorm follows the layer); without it the values scale with the factor."""
+    import utils_ppo
+    from utils_common import load_config
+    from variants import SAC_VARIANTS
+
+    cfg = load_config(
+        RECIPES / "config_sac_ant.yaml",
+        ["env.name=SparseHopper", "model.hidden=[16,8]", f"model.q_layer_norm={str(layer_norm).lower()}"],
+        SAC_VARIANTS,
+    )
+    env = utils_ppo.make_target_env(cfg, None, None, seed=0)
+    _, _, q_nets = utils_sac.make_sac_models(cfg, env)
+    torch.manual_seed(0)
+    n_act, n_obs = env.full_action_spec_unbatched["action"].shape[-1], env.observation_spec["observation"].shape[-1]
+    action, obs = torch.rand(7, n_act) * 2 - 1, torch.randn(7, n_obs)
+    for net in q_nets:
+        layers = [m for m in net if isinstance(m, nn.Linear)]
+        assert len(layers) == 3 and sum(isinstance(m, nn.LayerNorm) for m in net) == (2 if layer_norm else 0)
+        for layer in layers[:2]:  # the two hidden layers
+            before = net(action, obs)
+            with torch.no_grad():
+                layer.weight.mul_(3.0), layer.bias.mul_(3.0)
+            after = net(action, obs)
+            if layer_norm:
+                torch.testing.assert_close(after, before, rtol=1e-4, atol=1e-5)
+            else:  # ReLU is positively homogeneous: the output's non-bias part scales by 3
+                assert not torch.allclose(after, before, rtol=1e-3, atol=1e-5)
+    env.close()
