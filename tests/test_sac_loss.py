@@ -155,7 +155,7 @@ def test_the_recipe_s_reward_scale_scales_the_q_targets(utils_sac):
 @pytest.mark.parametrize("layer_norm", [False, True])
 def test_q_layer_norm_makes_each_hidden_layer_scale_invariant(utils_sac, layer_norm):
     """``model.q_layer_norm=true``: a positive factor on a hidden linear layer's weight and bias leaves each Q
-    network's values unchanged (a LayerNorm follows the layer); without it the values scale with the factor."""
+    network's values unchanged (a LayerNorm follows the layer); without it the values change."""
     import utils_ppo
     from utils_common import load_config
     from variants import SAC_VARIANTS
