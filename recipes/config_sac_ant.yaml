@@ -59,6 +59,9 @@ eval:
   interval: 25000            # frames between evaluations
   episodes: 10               # deterministic evaluation episodes each time (played at once, one env copy each)
   sampled_episodes: 0        # >0: also that many episodes with actions sampled from the policy (eval/sampled_*)
+  actor_ema: 0.0             # >0: evaluate (and checkpoint) an exponential moving average of the actor's parameters,
+                             # moved this fraction towards the actor after each gradient step (e.g. 0.001); the
+                             # actor itself still collects; 0: evaluate the actor itself
   only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
                              # and writes <run dir>/evaluation.json
 

@@ -47,7 +47,7 @@ from utils_ppo import (
     uses_crm,
     uses_translation,
 )
-from utils_sac import TanhNormalSACLoss, make_sac_models
+from utils_sac import TanhNormalSACLoss, make_actor_average, make_sac_models, tanh_normal_actor
 from variants import SAC_VARIANTS
 
 CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
@@ -71,8 +71,11 @@ def main(argv: list[str]) -> dict[str, float]:
 
     # ---------------------------------------------------------------- models, loss, optimiser, replay buffer
     actor, actor_net, q_nets = make_sac_models(cfg, train_env)
+    average = make_actor_average(cfg, actor_net)  # eval.actor_ema > 0: the actor evaluated is on this average
+    action_spec = train_env.full_action_spec_unbatched["action"]
+    eval_actor = actor if average is None else tanh_normal_actor(average.module, policy_key(cfg), action_spec)
     reward_key = "reward" if table is None else "shaped_reward"  # NRT: the translated reward; "reward" stays the task's
-    action_space = train_env.full_action_spec_unbatched["action"].space
+    action_space = action_spec.space
     loss_module = TanhNormalSACLoss(  # SACLoss's mathematics (two Q nets, delayed Q targets) on the tensors
         actor_net,  # the actor's network to (loc, scale), shared with it
         q_nets,
@@ -86,12 +89,12 @@ def main(argv: list[str]) -> dict[str, float]:
     )
     optim = torch.optim.Adam(loss_module.trainable_parameters(), lr=cfg.optim.lr, fused=True)
     buffer = replay_buffer(cfg, target_machine(cfg)[0], table, crm=uses_crm(cfg.variant))  # *-crm: counterfactual rows
-    state = {"loss": loss_module, "optim": optim}
+    state = {"loss": loss_module, "optim": optim} | ({} if average is None else {"actor_ema": average})
     saved_buffer = buffer if cfg.checkpoint.buffer else None
 
     frames = resume(cfg, state, saved_buffer)
     if cfg.eval.only:
-        return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, actor, accepting))
+        return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, eval_actor, accepting))
 
     # ---------------------------------------------------------------- collector, logger, schedule
     remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
@@ -124,6 +127,8 @@ def main(argv: list[str]) -> dict[str, float]:
                     torch.nn.utils.clip_grad_norm_(loss_module.trainable_parameters(), cfg.optim.max_grad_norm)
                 optim.step()
                 loss_module.soft_update(cfg.loss.tau)
+                if average is not None:
+                    average.update_parameters(actor_net)
                 updates += 1
             metrics.update({f"train/{k}": float(v.detach()) for k, v in out.items() if k.startswith("loss_")})
             metrics.update(
@@ -134,7 +139,7 @@ def main(argv: list[str]) -> dict[str, float]:
         metrics.update({"train/updates": updates, "rm/coverage": float(visited.float().mean())})
         metrics.update(run.timing(frames))
         if run.evaluation_due(frames):  # every eval.interval frames; the last evaluation follows the loop
-            metrics.update(evaluation(cfg, eval_env, actor, accepting))
+            metrics.update(evaluation(cfg, eval_env, eval_actor, accepting))
             run.evaluated(frames, metrics)
         if run.batch_done(frames, data.numel(), metrics):  # checkpoint, logger, bar; a stop signal: leave
             break
@@ -143,7 +148,7 @@ def main(argv: list[str]) -> dict[str, float]:
         return run.stopped(frames)
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, curve
-    return run.finish(frames, evaluation(cfg, eval_env, actor, accepting))
+    return run.finish(frames, evaluation(cfg, eval_env, eval_actor, accepting))
 
 
 if __name__ == "__main__":

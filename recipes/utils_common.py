@@ -498,6 +498,13 @@ def functional_keys_renamed(module: Any, saved: dict[str, Any]) -> dict[str, Any
 def load_checkpoint(path: str | Path, modules: dict[str, Any], buffer: ReplayBuffer | None = None) -> tuple[int, bool]:
     """Restores ``modules`` (and ``buffer`` if the checkpoint holds one); returns the frames and whether it did."""
     state = torch.load(path, weights_only=False)
+    missing = [name for name in modules if name not in state]
+    if missing:
+        held = sorted(key for key in state if key not in ("frames", "buffer"))
+        raise KeyError(
+            f"checkpoint {path} holds no {', '.join(map(repr, missing))} state (it holds "
+            f"{', '.join(map(repr, held))}): it was written by a run with other options (e.g. eval.actor_ema)"
+        )
     for name, module in modules.items():
         module.load_state_dict(functional_keys_renamed(module, state[name]))
     restored = buffer is not None and "buffer" in state

@@ -16,6 +16,8 @@ import torch
 from tensordict import NestedKey, TensorDict, TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from torchrl.data import TensorSpec
 from torchrl.envs import TransformedEnv
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives.utils import distance_loss
@@ -39,14 +41,7 @@ def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActo
         MLP(in_features=n_obs, out_features=2 * n_act, num_cells=hidden, activation_class=nn.ReLU),
         NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.model.default_scale}", scale_lb=cfg.model.scale_lb),
     )
-    actor = ProbabilisticActor(
-        TensorDictModule(actor_net, in_keys=[key], out_keys=["loc", "scale"]),
-        in_keys=["loc", "scale"],
-        spec=action_spec,
-        distribution_class=TanhNormal,
-        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
-        return_log_prob=False,
-    )
+    actor = tanh_normal_actor(actor_net, key, action_spec)
     norm = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": n} for n in hidden]}
     q_nets = nn.ModuleList(
         MLP(
@@ -56,6 +51,48 @@ def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActo
         for _ in range(2)
     )  # fmt: skip
     return actor, actor_net, q_nets
+
+
+def tanh_normal_actor(net: nn.Module, key: NestedKey, action_spec: TensorSpec) -> ProbabilisticActor:
+    """The actor drawing from ``TanhNormal(loc, scale, low, high)`` of ``action_spec``, ``(loc, scale) = net(key)``."""
+    return ProbabilisticActor(
+        TensorDictModule(net, in_keys=[key], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=False,
+    )
+
+
+def make_actor_average(cfg: Config, actor_net: nn.Module) -> AveragedModel | None:
+    """An exponential moving average of ``actor_net``'s parameters, or ``None`` when ``eval.actor_ema`` is 0.
+
+    Each :meth:`~torch.optim.swa_utils.AveragedModel.update_parameters` call moves every averaged
+    parameter the fraction ``eval.actor_ema`` towards the network's, ``p_avg <- p_avg + rate (p - p_avg)``
+    (the first call copies the network's parameters). The recipe calls it after each gradient
+    step and evaluates the actor on the average (:func:`tanh_normal_actor` on its ``module``).
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> net = nn.Linear(1, 1, bias=False)
+        >>> average = make_actor_average(OmegaConf.create({"eval": {"actor_ema": 0.25}}), net)
+        >>> with torch.no_grad():
+        ...     _ = net.weight.fill_(1.0)
+        ...     average.update_parameters(net)  # the first call copies: 1.0
+        ...     _ = net.weight.fill_(3.0)
+        ...     average.update_parameters(net)  # 1.0 + 0.25 x (3.0 - 1.0)
+        >>> average.module.weight.item()
+        1.5
+        >>> make_actor_average(OmegaConf.create({"eval": {"actor_ema": 0.0}}), net) is None
+        True
+    """
+    rate = float(cfg.eval.actor_ema)
+    if not 0.0 <= rate <= 1.0:
+        raise ValueError(f"eval.actor_ema={rate}: the averaging rate is a fraction in [0, 1] (0: no average)")
+    if rate == 0.0:
+        return None
+    return AveragedModel(actor_net, multi_avg_fn=get_ema_multi_avg_fn(1.0 - rate))
 
 
 class TanhNormalSACLoss(nn.Module):

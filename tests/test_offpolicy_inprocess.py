@@ -211,3 +211,37 @@ def test_sac_ant_runs_in_a_thread_without_taking_the_signals(recipes, tmp_path):
     thread.join(timeout=300)
     assert len(results) == 1 and "eval/success_rate" in results[0]
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_sac_actor_ema_is_the_actor_evaluated_and_checkpointed(recipes, tmp_path):
+    """``eval.actor_ema``: at 1.0 the average is the actor after every gradient step, so the evaluations equal
+    the actor's own (0.0) exactly; at 0.01 the average lags the actor and evaluates otherwise. The checkpoint
+    holds the average, a resume goes on averaging from it, and a checkpoint without one is refused by name."""
+    import sac_ant
+
+    args = [*SAC_STOP, "collector.total_frames=300", "eval.interval=100", f"logger.dir={tmp_path}"]
+    returns, states = {}, {}
+    for rate in ("0.0", "1.0", "0.01"):
+        sac_ant.main([*args, f"eval.actor_ema={rate}", f"logger.tag=ema-{rate}"])
+        run = tmp_path / f"SparseHopper-sac-nrt-reward-ema-{rate}-s0"
+        returns[rate] = [json.loads(line)["eval_return"] for line in (run / "results.jsonl").read_text().splitlines()]
+        states[rate] = torch.load(run / "checkpoint.pt", weights_only=False)
+    assert len(returns["0.0"]) == 3
+    assert returns["1.0"] == returns["0.0"]
+    assert returns["0.01"] != returns["0.0"]
+    assert "actor_ema" not in states["0.0"]
+    for rate, same in (("1.0", True), ("0.01", False)):
+        average, loss = states[rate]["actor_ema"], states[rate]["loss"]
+        assert average["n_averaged"].item() == 15  # 5 gradient steps a batch (0.05 x 100) from the first batch on
+        actor = {k.removeprefix("actor_net."): v for k, v in loss.items() if k.startswith("actor_net.")}
+        assert len(actor) == 4  # one hidden layer and the output layer, weights and biases
+        for name, value in actor.items():
+            assert torch.equal(average[f"module.{name}"], value) is same, name
+
+    ckpt = tmp_path / "SparseHopper-sac-nrt-reward-ema-0.01-s0" / "checkpoint.pt"
+    more = [*args, "collector.total_frames=400", "eval.actor_ema=0.01", "logger.tag=ema-0.01"]
+    sac_ant.main([*more, f"checkpoint.resume={ckpt}"])
+    assert torch.load(ckpt, weights_only=False)["actor_ema"]["n_averaged"].item() == 20
+    without = tmp_path / "SparseHopper-sac-nrt-reward-ema-0.0-s0" / "checkpoint.pt"
+    with pytest.raises(KeyError, match=r"holds no 'actor_ema' state \(it holds 'loss', 'optim'\)"):
+        sac_ant.main([*more, f"checkpoint.resume={without}"])

@@ -183,3 +183,11 @@ def test_q_layer_norm_makes_each_hidden_layer_scale_invariant(utils_sac, layer_n
             else:  # ReLU is positively homogeneous: the output's non-bias part scales by 3
                 assert not torch.allclose(after, before, rtol=1e-3, atol=1e-5)
     env.close()
+
+
+@pytest.mark.parametrize("rate", [-0.1, 1.5])
+def test_actor_ema_outside_0_1_is_refused(utils_sac, rate):
+    from omegaconf import OmegaConf
+
+    with pytest.raises(ValueError, match=rf"eval.actor_ema={rate}: the averaging rate is a fraction in \[0, 1\]"):
+        utils_sac.make_actor_average(OmegaConf.create({"eval": {"actor_ema": rate}}), nn.Linear(1, 1))
