@@ -2,8 +2,9 @@
 
 One row per metric, the evaluations across (in frame order, `` / ``-separated): deterministic
 success (the first ≥ 0.8, ``success_levels.SUCCESS``, in bold), sampled-action success,
-evaluation return, mean final RM state and the share of deterministic episodes the env ended
-without success (``eval/termination_rate``: for the MuJoCo robots, a fall) — the per-evaluation
+evaluation return, mean final RM state, the share of deterministic episodes the env ended
+without success (``eval/termination_rate``: for the MuJoCo robots, a fall) and their mean length
+(``eval/steps``, logged since the recipes' evaluations count it) — the per-evaluation
 tables of ``docs/results/README.md``. A metric the run did not log is left out; a row whose
 evaluations are all equal reads ``0.0 at all 12``.
 With several runs, a leading column names each: its seed (the run folder's ``-s<seed>`` suffix)
@@ -35,18 +36,20 @@ METRICS = (  # (row label, scalar, kind)
     ("evaluation return", "eval/return", "return"),
     ("mean final RM state", "eval/final_rm_state", "rate"),
     ("deterministic episodes ended by a fall", "eval/termination_rate", "rate"),
+    ("mean deterministic episode steps", "eval/steps", "steps"),
 )
 
 
 def cell(value: float, kind: str) -> str:
-    """One evaluation as the docs write it: rates to one decimal, returns with thousands separators.
+    """One evaluation as the docs write it: rates to one decimal, returns with thousands separators, steps whole.
 
     >>> [cell(v, "return") for v in (-1411.3, -47.9, 999.84, -0.04)]
     ['−1,411', '−48', '1,000', '0.0']
-    >>> cell(0.25, "rate")
-    '0.2'
+    >>> cell(0.25, "rate"), cell(212.6, "steps")
+    ('0.2', '213')
     """
-    text = f"{value:,.0f}" if kind == "return" and abs(value) >= 10 else f"{value:.1f}"
+    whole = kind == "steps" or (kind == "return" and abs(value) >= 10)
+    text = f"{value:,.0f}" if whole else f"{value:.1f}"
     return "0.0" if text == "-0.0" else text.replace("-", "−")
 
 

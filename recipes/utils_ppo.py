@@ -575,7 +575,7 @@ def evaluate(
     max_steps: int = 10_000,
     initial: int = 0,
 ) -> dict[str, float]:
-    """Evaluation episodes: success rate, true task return, mean final RM state.
+    """Evaluation episodes: success rate, true task return, mean final RM state, mean length.
 
     Success: the episode reaches an accepting RM state; with no ``accepting`` states (a machine
     that loops, e.g. CheetahLoop's), it completes at least one loop (steps back into the initial
@@ -587,7 +587,8 @@ def evaluate(
     Deterministic (the policy's mode) by default: ``eval/success_rate``, ``eval/return``,
     ``eval/final_rm_state`` and ``eval/termination_rate``, the share of episodes the env ended
     (``terminated``) without success — for the MuJoCo robots, a fall (an unhealthy state); the other
-    failures ran to the time limit. With ``sampled`` the actions are drawn from the policy instead
+    failures ran to the time limit — and ``eval/steps``, the mean number of steps of the episodes
+    scored (to the goal, a fall or the limit). With ``sampled`` the actions are drawn from the policy instead
     (``eval/sampled_...``); a gap between the two shows a policy that reaches the goal only with
     its exploration noise.
     """
@@ -595,6 +596,7 @@ def evaluate(
     returns: list[float] = []
     finals: list[float] = []
     ended: list[float] = []
+    lengths: list[float] = []
     accept = torch.tensor(accepting)
     mode = ExplorationType.RANDOM if sampled else ExplorationType.DETERMINISTIC
     with set_exploration_type(mode), torch.no_grad():
@@ -620,12 +622,14 @@ def evaluate(
             ended += (terminated & ~success).float().tolist()
             returns += (nxt["reward"].reshape(data.shape) * first).sum(-1).tolist()
             finals += final.float().tolist()
+            lengths += (end + 1).float().tolist()
     prefix = "eval/sampled_" if sampled else "eval/"
     return {
         f"{prefix}success_rate": sum(successes[:episodes]) / episodes,
         f"{prefix}return": sum(returns[:episodes]) / episodes,
         f"{prefix}final_rm_state": sum(finals[:episodes]) / episodes,
         f"{prefix}termination_rate": sum(ended[:episodes]) / episodes,
+        f"{prefix}steps": sum(lengths[:episodes]) / episodes,
     }
 
 

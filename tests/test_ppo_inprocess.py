@@ -437,6 +437,12 @@ def test_evaluation_counts_the_episodes_the_env_ended_without_success(recipes):
         assert scored["eval/termination_rate"] == fell, name
         data = env.rollout(300, full_torque, break_when_any_done=False)  # read directly: every copy ends, or none
         assert bool(data["next", "terminated"].any(-2).all()) == (fell == 1.0), name
+        fresh = make_target_env(cfg, None, (torch.zeros(n_obs), torch.ones(n_obs)), 2, num_envs=3)
+        data = fresh.rollout(300, full_torque, break_when_any_done=False)  # the same seed: evaluate's first rollout
+        done = data["next", "done"].squeeze(-1)  # [3 copies, 300 steps]
+        lengths = torch.where(done.any(-1), done.int().argmax(-1) + 1, 300).float()
+        assert scored["eval/steps"] == pytest.approx(float(lengths.mean())), name
+        assert (scored["eval/steps"] < 300) == (fell == 1.0), name
 
 
 def test_contact_forces_false_reaches_the_statistics_and_the_networks(recipes):

@@ -347,6 +347,7 @@ def test_evaluation_table_lists_every_evaluation_of_a_run(tmp_path):
         "eval/success_rate": [(25, 0.0), (50, 0.3), (50, 0.9), (75, 1.0)],
         "eval/return": [(25, -1411.3), (50, 0.0), (50, 999.84), (75, -0.04)],
         "eval/final_rm_state": [(25, 1.0), (50, 8.0), (75, 8.96)],
+        "eval/steps": [(25, 40.0), (50, 212.6), (75, 1000.0)],
         "train/success_rate": [(1, 0.5)],
     })  # fmt: skip
     b = write("SparseAnt-sac-s1", {"eval/success_rate": [(25, 0.0), (50, 0.0), (75, 0.0)]})
@@ -363,6 +364,7 @@ def test_evaluation_table_lists_every_evaluation_of_a_run(tmp_path):
         "| deterministic success | 0.0 / **0.9** / 1.0 |",
         "| evaluation return | −1,411 / 1,000 / 0.0 |",
         "| mean final RM state (of 9) | 1.0 / 8.0 / 9.0 |",
+        "| mean deterministic episode steps | 40 / 213 / 1,000 |",
     ]
     both = table(str(a), str(b), "--to", "50")
     assert both.returncode == 0, both.stderr
