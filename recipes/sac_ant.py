@@ -41,13 +41,14 @@ from utils_ppo import (
     maybe_translate,
     observation_stats,
     policy_key,
+    tanh_normal_actor,
     target_machine,
     train_metrics,
     training_reward,
     uses_crm,
     uses_translation,
 )
-from utils_sac import TanhNormalSACLoss, make_actor_average, make_sac_models, tanh_normal_actor
+from utils_sac import TanhNormalSACLoss, make_actor_average, make_sac_models
 from variants import SAC_VARIANTS
 
 CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
@@ -71,9 +72,12 @@ def main(argv: list[str]) -> dict[str, float]:
 
     # ---------------------------------------------------------------- models, loss, optimiser, replay buffer
     actor, actor_net, q_nets = make_sac_models(cfg, train_env)
-    average = make_actor_average(cfg, actor_net)  # eval.actor_ema > 0: the actor evaluated is on this average
     action_spec = train_env.full_action_spec_unbatched["action"]
-    eval_actor = actor if average is None else tanh_normal_actor(average.module, policy_key(cfg), action_spec)
+    average = make_actor_average(cfg, actor_net)  # eval.actor_ema > 0: the actor evaluated is on this average
+    if average is not None:
+        eval_actor = tanh_normal_actor(average.module, policy_key(cfg), action_spec, return_log_prob=False)
+    else:
+        eval_actor = actor
     reward_key = "reward" if table is None else "shaped_reward"  # NRT: the translated reward; "reward" stays the task's
     action_space = action_spec.space
     loss_module = TanhNormalSACLoss(  # SACLoss's mathematics (two Q nets, delayed Q targets) on the tensors

@@ -11,9 +11,10 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import NestedKey, TensorDictBase
 from tensordict.nn import AddStateIndependentNormalScale, NormalParamExtractor, TensorDictModule
 from torch import nn
+from torchrl.data import TensorSpec
 from torchrl.envs import (
     ClipTransform,
     DoubleToFloat,
@@ -417,16 +418,27 @@ def make_models(
                 layer.bias.data.zero_()
     if norm is not None:
         actor_net, critic_net = nn.Sequential(norm, *actor_net), nn.Sequential(norm, critic_net)
-    actor = ProbabilisticActor(
-        TensorDictModule(actor_net, in_keys=[key], out_keys=["loc", "scale"]),
+    actor = tanh_normal_actor(actor_net, key, action_spec, return_log_prob=True)
+    critic = ValueOperator(critic_net, in_keys=[key])
+    return actor, critic
+
+
+def tanh_normal_actor(
+    net: nn.Module, key: NestedKey, action_spec: TensorSpec, *, return_log_prob: bool
+) -> ProbabilisticActor:
+    """The actor drawing from ``TanhNormal(loc, scale, low, high)`` of ``action_spec``, ``(loc, scale) = net(key)``.
+
+    ``return_log_prob`` writes the action's log-probability beside it (``action_log_prob``, what PPO's
+    loss reads); SAC's loss draws its own actions and needs none.
+    """
+    return ProbabilisticActor(
+        TensorDictModule(net, in_keys=[key], out_keys=["loc", "scale"]),
         in_keys=["loc", "scale"],
         spec=action_spec,
         distribution_class=TanhNormal,
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
-        return_log_prob=True,
+        return_log_prob=return_log_prob,
     )
-    critic = ValueOperator(critic_net, in_keys=[key])
-    return actor, critic
 
 
 def make_ppo_loss(

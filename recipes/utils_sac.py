@@ -14,14 +14,13 @@ import math
 
 import torch
 from tensordict import NestedKey, TensorDict, TensorDictBase
-from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.nn import NormalParamExtractor
 from torch import nn
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
-from torchrl.data import TensorSpec
 from torchrl.envs import TransformedEnv
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives.utils import distance_loss
-from utils_ppo import Config, policy_key
+from utils_ppo import Config, policy_key, tanh_normal_actor
 
 
 def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, nn.Module, nn.ModuleList]:
@@ -41,7 +40,7 @@ def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActo
         MLP(in_features=n_obs, out_features=2 * n_act, num_cells=hidden, activation_class=nn.ReLU),
         NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.model.default_scale}", scale_lb=cfg.model.scale_lb),
     )
-    actor = tanh_normal_actor(actor_net, key, action_spec)
+    actor = tanh_normal_actor(actor_net, key, action_spec, return_log_prob=False)
     norm = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": n} for n in hidden]}
     q_nets = nn.ModuleList(
         MLP(
@@ -51,18 +50,6 @@ def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActo
         for _ in range(2)
     )  # fmt: skip
     return actor, actor_net, q_nets
-
-
-def tanh_normal_actor(net: nn.Module, key: NestedKey, action_spec: TensorSpec) -> ProbabilisticActor:
-    """The actor drawing from ``TanhNormal(loc, scale, low, high)`` of ``action_spec``, ``(loc, scale) = net(key)``."""
-    return ProbabilisticActor(
-        TensorDictModule(net, in_keys=[key], out_keys=["loc", "scale"]),
-        in_keys=["loc", "scale"],
-        spec=action_spec,
-        distribution_class=TanhNormal,
-        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
-        return_log_prob=False,
-    )
 
 
 def make_actor_average(cfg: Config, actor_net: nn.Module) -> AveragedModel | None:
