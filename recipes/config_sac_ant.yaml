@@ -61,7 +61,8 @@ eval:
   sampled_episodes: 0        # >0: also that many episodes with actions sampled from the policy (eval/sampled_*)
   actor_ema: 0.0             # >0: evaluate (and checkpoint) an exponential moving average of the actor's parameters,
                              # moved this fraction towards the actor after each gradient step (e.g. 0.001); the
-                             # actor itself still collects; 0: evaluate the actor itself
+                             # actor itself still collects, and is evaluated beside it (eval/actor_*, the
+                             # deterministic episodes, on a twin of the evaluation env); 0: evaluate the actor
   only: false                # true: evaluate the checkpoint of checkpoint.resume (no training); prints the metrics
                              # and writes <run dir>/evaluation.json
 

@@ -4,7 +4,8 @@ One row per metric, the evaluations across (in frame order, `` / ``-separated): 
 success (the first ≥ 0.8, ``success_levels.SUCCESS``, in bold), sampled-action success,
 evaluation return, mean final RM state, the share of deterministic episodes the env ended
 without success (``eval/termination_rate``: for the MuJoCo robots, a fall) and their mean length
-(``eval/steps``, logged since the recipes' evaluations count it) — the per-evaluation
+(``eval/steps``, logged since the recipes' evaluations count it), and with the SAC recipe's
+``eval.actor_ema`` the actor's own deterministic success beside its average's — the per-evaluation
 tables of ``docs/results/README.md``. A metric the run did not log is left out; a row whose
 evaluations are all equal reads ``0.0 at all 12``.
 With several runs, a leading column names each: its seed (the run folder's ``-s<seed>`` suffix)
@@ -37,6 +38,7 @@ METRICS = (  # (row label, scalar, kind)
     ("mean final RM state", "eval/final_rm_state", "rate"),
     ("deterministic episodes ended by a fall", "eval/termination_rate", "rate"),
     ("mean deterministic episode steps", "eval/steps", "steps"),
+    ("deterministic success, the actor itself (eval.actor_ema)", "eval/actor_success_rate", "rate"),
 )
 
 

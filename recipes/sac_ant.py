@@ -48,7 +48,7 @@ from utils_ppo import (
     uses_crm,
     uses_translation,
 )
-from utils_sac import TanhNormalSACLoss, make_actor_average, make_sac_models
+from utils_sac import TanhNormalSACLoss, actor_evaluation, make_actor_average, make_sac_models
 from variants import SAC_VARIANTS
 
 CONFIG = Path(__file__).resolve().parent / "config_sac_ant.yaml"
@@ -76,8 +76,13 @@ def main(argv: list[str]) -> dict[str, float]:
     average = make_actor_average(cfg, actor_net)  # eval.actor_ema > 0: the actor evaluated is on this average
     if average is not None:
         eval_actor = tanh_normal_actor(average.module, policy_key(cfg), action_spec, return_log_prob=False)
+        actor_env = make_target_env(cfg, table, stats, cfg.seed + 10_000, num_envs=cfg.eval.episodes)
     else:
-        eval_actor = actor
+        eval_actor, actor_env = actor, None
+
+    def evaluations() -> dict[str, float]:  # with an average also the actor's own, on a twin env (eval/actor_*)
+        return evaluation(cfg, eval_env, eval_actor, accepting) | actor_evaluation(cfg, actor_env, actor, accepting)
+
     reward_key = "reward" if table is None else "shaped_reward"  # NRT: the translated reward; "reward" stays the task's
     action_space = action_spec.space
     loss_module = TanhNormalSACLoss(  # SACLoss's mathematics (two Q nets, delayed Q targets) on the tensors
@@ -98,7 +103,7 @@ def main(argv: list[str]) -> dict[str, float]:
 
     frames = resume(cfg, state, saved_buffer)
     if cfg.eval.only:
-        return evaluate_checkpoint(cfg, run_dir, frames, lambda: evaluation(cfg, eval_env, eval_actor, accepting))
+        return evaluate_checkpoint(cfg, run_dir, frames, evaluations)
 
     # ---------------------------------------------------------------- collector, logger, schedule
     remaining = max(cfg.collector.total_frames - frames, cfg.collector.frames_per_batch)
@@ -143,7 +148,7 @@ def main(argv: list[str]) -> dict[str, float]:
         metrics.update({"train/updates": updates, "rm/coverage": float(visited.float().mean())})
         metrics.update(run.timing(frames))
         if run.evaluation_due(frames):  # every eval.interval frames; the last evaluation follows the loop
-            metrics.update(evaluation(cfg, eval_env, eval_actor, accepting))
+            metrics.update(evaluations())
             run.evaluated(frames, metrics)
         if run.batch_done(frames, data.numel(), metrics):  # checkpoint, logger, bar; a stop signal: leave
             break
@@ -152,7 +157,7 @@ def main(argv: list[str]) -> dict[str, float]:
         return run.stopped(frames)
 
     # ---------------------------------------------------------------- final evaluation, checkpoint, curve
-    return run.finish(frames, evaluation(cfg, eval_env, eval_actor, accepting))
+    return run.finish(frames, evaluations())
 
 
 if __name__ == "__main__":

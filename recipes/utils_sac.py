@@ -20,7 +20,7 @@ from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from torchrl.envs import TransformedEnv
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives.utils import distance_loss
-from utils_ppo import Config, policy_key, tanh_normal_actor
+from utils_ppo import Config, evaluate, policy_key, tanh_normal_actor, target_machine
 
 
 def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, nn.Module, nn.ModuleList]:
@@ -80,6 +80,24 @@ def make_actor_average(cfg: Config, actor_net: nn.Module) -> AveragedModel | Non
     if rate == 0.0:
         return None
     return AveragedModel(actor_net, multi_avg_fn=get_ema_multi_avg_fn(1.0 - rate))
+
+
+def actor_evaluation(
+    cfg: Config, env: TransformedEnv | None, actor: ProbabilisticActor, accepting: list[int]
+) -> dict[str, float]:
+    """The actor's own deterministic evaluation beside its average's: ``eval/actor_*``; ``{}`` without an env.
+
+    With ``eval.actor_ema`` the recipe evaluates the average (``eval/success_rate``, ...) and here the
+    actor itself, ``eval.episodes`` deterministic episodes on ``env``, a twin of the evaluation env
+    (the same seed), so the two are scored from the same initial states evaluation for
+    evaluation: ``eval/actor_success_rate``, ``eval/actor_return``, ``eval/actor_final_rm_state``,
+    ``eval/actor_termination_rate`` and ``eval/actor_steps``.
+    """
+    if env is None:
+        return {}
+    steps, initial = cfg.env.max_steps, target_machine(cfg)[0].initial_index
+    own = evaluate(env, actor, cfg.eval.episodes, accepting, max_steps=steps, initial=initial)
+    return {name.replace("eval/", "eval/actor_", 1): value for name, value in own.items()}
 
 
 class TanhNormalSACLoss(nn.Module):

@@ -215,7 +215,8 @@ def test_sac_ant_runs_in_a_thread_without_taking_the_signals(recipes, tmp_path):
 
 def test_sac_actor_ema_is_the_actor_evaluated_and_checkpointed(recipes, tmp_path):
     """``eval.actor_ema``: at 1.0 the average is the actor after every gradient step, so the evaluations equal
-    the actor's own (0.0) exactly; at 0.01 the average lags the actor and evaluates otherwise. The checkpoint
+    the actor's own (0.0) exactly; at 0.01 the average lags the actor and evaluates otherwise, while the actor's
+    own evaluations beside it (``eval/actor_*``) are the unaveraged run's. The checkpoint
     holds the average, a resume goes on averaging from it, and a checkpoint without one is refused by name."""
     import sac_ant
 
@@ -230,6 +231,13 @@ def test_sac_actor_ema_is_the_actor_evaluated_and_checkpointed(recipes, tmp_path
     assert returns["1.0"] == returns["0.0"]
     assert returns["0.01"] != returns["0.0"]
     assert "actor_ema" not in states["0.0"]
+    # the actor itself is evaluated beside the average on a twin env: the unaveraged run's evaluations exactly
+    for rate in ("1.0", "0.01"):
+        run = tmp_path / f"SparseHopper-sac-nrt-reward-ema-{rate}-s0"
+        assert [value for _, value in scalar(run, "eval/actor_return")] == returns["0.0"]
+        assert [frames for frames, _ in scalar(run, "eval/actor_success_rate")] == [100, 200, 300]
+    assert not (tmp_path / "SparseHopper-sac-nrt-reward-ema-0.0-s0" / "SparseHopper-sac-nrt-reward-ema-0.0-s0"
+                / "scalars" / "eval" / "actor_return.csv").exists()  # fmt: skip
     for rate, same in (("1.0", True), ("0.01", False)):
         average, loss = states[rate]["actor_ema"], states[rate]["loss"]
         assert average["n_averaged"].item() == 15  # 5 gradient steps a batch (0.05 x 100) from the first batch on
