@@ -89,9 +89,12 @@ def actor_evaluation(
 
     With ``eval.actor_ema`` the recipe evaluates the average (``eval/success_rate``, ...) and here the
     actor itself, ``eval.episodes`` deterministic episodes on ``env``, a twin of the evaluation env
-    (the same seed), so the two are scored from the same initial states evaluation for
-    evaluation: ``eval/actor_success_rate``, ``eval/actor_return``, ``eval/actor_final_rm_state``,
-    ``eval/actor_termination_rate`` and ``eval/actor_steps``.
+    (the same seed): ``eval/actor_success_rate``, ``eval/actor_return``, ``eval/actor_final_rm_state``,
+    ``eval/actor_termination_rate`` and ``eval/actor_steps``. The average changes nothing in training,
+    and the twin env plays what the evaluation env of a run without the average plays, so without
+    sampled evaluation episodes these are that run's deterministic evaluations exactly; sampled
+    episodes move the evaluation env's resets on, and the twin's later initial states are then drawn
+    the same way but are not the same.
     """
     if env is None:
         return {}
