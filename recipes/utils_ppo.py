@@ -645,11 +645,13 @@ def evaluate(
     }
 
 
-def evaluation(cfg: Config, env: TransformedEnv, actor: ProbabilisticActor, accepting: list[int]) -> dict[str, float]:
-    """``eval.episodes`` deterministic episodes, and ``eval.sampled_episodes`` sampled ones when > 0."""
+def evaluation(
+    cfg: Config, env: TransformedEnv, actor: ProbabilisticActor, accepting: list[int], *, sampled: bool = True
+) -> dict[str, float]:
+    """``eval.episodes`` deterministic episodes, and ``eval.sampled_episodes`` sampled ones when > 0 and ``sampled``."""
     steps, initial = cfg.env.max_steps, target_machine(cfg)[0].initial_index
     metrics = evaluate(env, actor, cfg.eval.episodes, accepting, max_steps=steps, initial=initial)
-    if cfg.eval.sampled_episodes:
+    if sampled and cfg.eval.sampled_episodes:
         metrics.update(
             evaluate(env, actor, cfg.eval.sampled_episodes, accepting, sampled=True, max_steps=steps, initial=initial)
         )

@@ -20,7 +20,7 @@ from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from torchrl.envs import TransformedEnv
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives.utils import distance_loss
-from utils_ppo import Config, evaluate, policy_key, tanh_normal_actor, target_machine
+from utils_ppo import Config, evaluation, policy_key, tanh_normal_actor
 
 
 def make_sac_models(cfg: Config, env: TransformedEnv) -> tuple[ProbabilisticActor, nn.Module, nn.ModuleList]:
@@ -98,8 +98,7 @@ def actor_evaluation(
     """
     if env is None:
         return {}
-    steps, initial = cfg.env.max_steps, target_machine(cfg)[0].initial_index
-    own = evaluate(env, actor, cfg.eval.episodes, accepting, max_steps=steps, initial=initial)
+    own = evaluation(cfg, env, actor, accepting, sampled=False)
     return {name.replace("eval/", "eval/actor_", 1): value for name, value in own.items()}
 
 
