@@ -6,12 +6,15 @@ run, the frames at which each seed first reached ≥ 0.8 deterministic success (
 not), how many seeds held it (no later evaluation below 0.6 and a final ≥ 0.8; the levels of
 ``success_levels.py``) and the mean final success. ``--write`` puts the full table into
 ``docs/results/README.md`` and the main-job rows (sparse MuJoCo tasks) into ``README.md``, between
-the ``<!-- results-table -->`` markers; a test checks that both match the JSON.
+the ``<!-- results-table -->`` markers; a test checks that both match the JSON. The SAC study's
+table (:func:`study_table`: every SAC setting run on sparse Hopper and Ant, tagged or not, one line
+each) goes into ``docs/shaping_study.md`` between the ``<!-- sac-study -->`` markers.
 
 Run::
 
     python recipes/results_table.py            # print the table
-    python recipes/results_table.py --write    # rewrite the two blocks
+    python recipes/results_table.py --study    # print the SAC study's table
+    python recipes/results_table.py --write    # rewrite the three blocks
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from success_levels import SUCCESS, first_at, held, success_rates
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results" / "results.json"
 START, END = "<!-- results-table:start -->", "<!-- results-table:end -->"
+STUDY_START, STUDY_END = "<!-- sac-study:start -->", "<!-- sac-study:end -->"
+STUDY_TASKS = ("SparseHopper", "SparseAnt")
 TASK_ORDER = ("SparseAnt", "SparseHalfCheetah", "SparseHopper", "NChain-9", "MiniworldSign", "MiniworldSignWithTrap")
 MAIN_JOB_TASKS = ("SparseAnt", "SparseHalfCheetah", "SparseHopper")
 
@@ -75,37 +80,98 @@ def table(rows: list[dict], tasks: tuple[str, ...] = TASK_ORDER) -> str:
     return "\n".join(lines)
 
 
-def replace_block(text: str, block: str, path: Path) -> str:
-    """``text`` with the part between the markers replaced by ``block``.
+def per_seed(values: list[str]) -> str:
+    """One cell of per-seed values, in seed order."""
+    return " / ".join(values)
+
+
+def study_table(rows: list[dict], tasks: tuple[str, ...] = STUDY_TASKS, prefix: str = "sac") -> str:
+    """One line per setting of the study: every variant starting with ``prefix`` on ``tasks``, tags included.
+
+    The untagged variants (the shipped defaults) come first, in the headline order, then the tagged
+    settings by name. Per seed: the frames of its last evaluation (a run stopped early shows fewer),
+    its first evaluation at ≥ ``SUCCESS``, its best and its final success; "holding" counts the seeds
+    that held ≥ ``SUCCESS`` to their last evaluation.
+
+    >>> rows = [{"task": "SparseHopper", "variant": v, "seed": s, "frames": f, "eval_success_rate": x}
+    ...         for v, s, f, x in [("sac-nrt-reward/lr", 0, 25, 0.9), ("sac-nrt-reward/lr", 0, 50, 1.0),
+    ...                            ("sac", 0, 25, 0.0), ("sac", 1, 25, 0.2), ("ppo", 0, 25, 1.0)]]
+    >>> print(study_table(rows, tasks=("SparseHopper",)))  # doctest: +NORMALIZE_WHITESPACE
+    | task | setting | seeds | frames, per seed | first ≥ 0.8 | best | final | seeds holding ≥ 0.8 |
+    |---|---|---:|---|---|---|---|---:|
+    | SparseHopper | sac | 0, 1 | 25 / 25 | never / never | 0.0 / 0.2 | 0.0 / 0.2 | 0 of 2 |
+    | SparseHopper | sac-nrt-reward/lr | 0 | 50 | 25 | 1.0 | 1.0 | 1 of 1 |
+    """
+    order = [v for variants in HEADLINE_VARIANTS.values() for v in variants]
+    runs: dict[tuple[str, str], dict[int, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if r["task"] in tasks and r["variant"].split("/")[0].startswith(prefix):
+            runs[(r["task"], r["variant"])][r["seed"]].append(r)
+    lines = [
+        f"| task | setting | seeds | frames, per seed | first ≥ {SUCCESS} | best | final | seeds holding ≥ {SUCCESS} |",
+        "|---|---|---:|---|---|---|---|---:|",
+    ]
+    for task in tasks:
+        variants = sorted(
+            (v for t, v in runs if t == task), key=lambda v: (v not in order, order.index(v) if v in order else 0, v)
+        )
+        for variant in variants:
+            seeds = {s: sorted(rs, key=lambda r: r["frames"]) for s, rs in sorted(runs[(task, variant)].items())}
+            firsts = [first_success(rs) for rs in seeds.values()]
+            cells = [
+                task,
+                variant,
+                ", ".join(str(s) for s in seeds),
+                per_seed([f"{rs[-1]['frames']:,}" for rs in seeds.values()]),
+                per_seed(["never" if f is None else f"{f:,}" for f in firsts]),
+                per_seed([f"{max(success_rates(rs)):.1f}" for rs in seeds.values()]),
+                per_seed([f"{rs[-1]['eval_success_rate']:.1f}" for rs in seeds.values()]),
+                f"{sum(held(success_rates(rs)) for rs in seeds.values())} of {len(seeds)}",
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def replace_block(text: str, block: str, path: Path, markers: tuple[str, str] = (START, END)) -> str:
+    """``text`` with the part between the ``markers`` (start, end) replaced by ``block``.
 
     Raises:
         SystemExit: naming ``path`` when the markers are missing.
     """
-    if START not in text or END not in text:
-        raise SystemExit(f"{path}: no {START} ... {END} block to write the table into")
-    head, rest = text.split(START, 1)
-    _, tail = rest.split(END, 1)
-    return f"{head}{START}\n{block}\n{END}{tail}"
+    start, end = markers
+    if start not in text or end not in text:
+        raise SystemExit(f"{path}: no {start} ... {end} block to write the table into")
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    return f"{head}{start}\n{block}\n{end}{tail}"
 
 
-def blocks(rows: list[dict]) -> dict[Path, str]:
-    """The table each file holds: the full one in the results page, the main-job rows in the README."""
-    return {ROOT / "docs" / "results" / "README.md": table(rows), ROOT / "README.md": table(rows, MAIN_JOB_TASKS)}
+def blocks(rows: list[dict]) -> dict[Path, tuple[str, tuple[str, str]]]:
+    """The table each file holds, with its markers: the full one in the results page, the main-job rows
+    in the README, the SAC study's in the shaping study."""
+    return {
+        ROOT / "docs" / "results" / "README.md": (table(rows), (START, END)),
+        ROOT / "README.md": (table(rows, MAIN_JOB_TASKS), (START, END)),
+        ROOT / "docs" / "shaping_study.md": (study_table(rows), (STUDY_START, STUDY_END)),
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--results", type=Path, default=RESULTS)
+    parser.add_argument("--study", action="store_true", help="print the SAC study's table")
     parser.add_argument(
-        "--write", action="store_true", help="rewrite the blocks in docs/results/README.md and README.md"
+        "--write",
+        action="store_true",
+        help="rewrite the blocks in docs/results/README.md, README.md and docs/shaping_study.md",
     )
     args = parser.parse_args()
     rows = read_rows([args.results])
     if not args.write:
-        print(table(rows))
+        print(study_table(rows) if args.study else table(rows))
         return
-    for path, block in blocks(rows).items():
-        path.write_text(replace_block(path.read_text(encoding="utf-8"), block, path), encoding="utf-8")
+    for path, (block, markers) in blocks(rows).items():
+        path.write_text(replace_block(path.read_text(encoding="utf-8"), block, path, markers), encoding="utf-8")
         print(f"wrote {path}")
 
 

@@ -45,9 +45,9 @@ def drawn(report, monkeypatch):
 def test_committed_tables_match_the_results(report):
     plot_results, results_table = report
     rows = plot_results.read_rows([results_table.RESULTS])
-    for path, block in results_table.blocks(rows).items():
+    for path, (block, (start, end)) in results_table.blocks(rows).items():
         text = path.read_text(encoding="utf-8")
-        inside = text.split(results_table.START, 1)[1].split(results_table.END, 1)[0].strip()
+        inside = text.split(start, 1)[1].split(end, 1)[0].strip()
         assert inside == block, f"{path} is stale: run python recipes/results_table.py --write"
 
 
@@ -72,6 +72,31 @@ def test_table_counts_first_success_and_holding(report):
         SystemExit, match=r"README.md: no <!-- results-table:start --> \.\.\. <!-- results-table:end --> block"
     ):
         results_table.replace_block("no markers here", "x", Path("README.md"))
+
+
+def test_study_table_lists_every_tagged_setting_and_reads_each_seed(report):
+    _, results_table = report
+
+    def row(variant, seed, frames, success, task="SparseHopper"):
+        return {"task": task, "variant": variant, "seed": seed, "frames": frames, "eval_success_rate": success}
+
+    rows = [row("sac-nrt-reward/x", 1, 50, 0.0), row("sac-nrt-reward/x", 1, 25, 0.9)]  # out of frame order
+    rows += [row("sac-nrt-reward/x", 0, frames, x) for frames, x in [(25, 0.8), (50, 0.5), (75, 1.0)]]
+    rows += [row("sac-nrt-reward", 0, 25, 1.0), row("ppo-nrt-reward", 0, 25, 1.0), row("sac", 0, 25, 0.0, "SparseAnt")]
+    lines = results_table.study_table(rows).splitlines()
+    assert lines[2:] == [
+        "| SparseHopper | sac-nrt-reward | 0 | 25 | 25 | 1.0 | 1.0 | 1 of 1 |",
+        "| SparseHopper | sac-nrt-reward/x | 0, 1 | 75 / 50 | 25 / 25 | 1.0 / 0.9 | 1.0 / 0.0 | 0 of 2 |",
+        "| SparseAnt | sac | 0 | 25 | never | 0.0 | 0.0 | 0 of 1 |",
+    ]
+    missing = r"shaping_study.md: no <!-- sac-study:start --> \.\.\. <!-- sac-study:end -->"
+    with pytest.raises(SystemExit, match=missing):
+        results_table.replace_block(
+            "<!-- results-table:start --><!-- results-table:end -->",
+            "x",
+            Path("docs/shaping_study.md"),
+            (results_table.STUDY_START, results_table.STUDY_END),
+        )
 
 
 def test_headline_figures_have_few_lines_and_fixed_colours(report, drawn, tmp_path):
