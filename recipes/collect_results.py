@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 
 from plot_results import plot_headlines, plot_runs, read_rows
-from results_table import blocks, replace_block
+from results_table import write_blocks
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "results"
 
@@ -42,8 +42,7 @@ def main() -> None:
     curves = plot_runs([args.out], args.out.parent / "curves.png")
     headlines = plot_headlines(rows, args.out.parent)
     if args.out.resolve() == DOCS.resolve() / "results.json":  # the committed results: their tables too
-        for path, block in blocks(rows).items():
-            path.write_text(replace_block(path.read_text(encoding="utf-8"), block, path), encoding="utf-8")
+        write_blocks(rows)
     print(f"{len(rows)} rows in {args.out}; curves: {curves}")  # every file is written before anything is printed
     print("headline figures:", *headlines)
 

@@ -146,14 +146,29 @@ def replace_block(text: str, block: str, path: Path, markers: tuple[str, str] = 
     return f"{head}{start}\n{block}\n{end}{tail}"
 
 
-def blocks(rows: list[dict]) -> dict[Path, tuple[str, tuple[str, str]]]:
-    """The table each file holds, with its markers: the full one in the results page, the main-job rows
-    in the README, the SAC study's in the shaping study."""
+def blocks(rows: list[dict], root: Path = ROOT) -> dict[Path, tuple[str, tuple[str, str]]]:
+    """The table each file under ``root`` holds, with its markers: the full one in the results page, the
+    main-job rows in the README, the SAC study's in the shaping study."""
     return {
-        ROOT / "docs" / "results" / "README.md": (table(rows), (START, END)),
-        ROOT / "README.md": (table(rows, MAIN_JOB_TASKS), (START, END)),
-        ROOT / "docs" / "shaping_study.md": (study_table(rows), (STUDY_START, STUDY_END)),
+        root / "docs" / "results" / "README.md": (table(rows), (START, END)),
+        root / "README.md": (table(rows, MAIN_JOB_TASKS), (START, END)),
+        root / "docs" / "shaping_study.md": (study_table(rows), (STUDY_START, STUDY_END)),
     }
+
+
+def write_blocks(rows: list[dict], root: Path = ROOT) -> list[Path]:
+    """Rewrite every table of :func:`blocks` in its file under ``root``; returns the files written.
+
+    Raises:
+        SystemExit: naming the file whose markers are missing (no file is written then).
+    """
+    texts = {
+        path: replace_block(path.read_text(encoding="utf-8"), block, path, markers)
+        for path, (block, markers) in blocks(rows, root).items()
+    }
+    for path, text in texts.items():
+        path.write_text(text, encoding="utf-8")
+    return list(texts)
 
 
 def main() -> None:
@@ -170,8 +185,7 @@ def main() -> None:
     if not args.write:
         print(study_table(rows) if args.study else table(rows))
         return
-    for path, (block, markers) in blocks(rows).items():
-        path.write_text(replace_block(path.read_text(encoding="utf-8"), block, path, markers), encoding="utf-8")
+    for path in write_blocks(rows):
         print(f"wrote {path}")
 
 

@@ -74,6 +74,25 @@ def test_table_counts_first_success_and_holding(report):
         results_table.replace_block("no markers here", "x", Path("README.md"))
 
 
+def test_write_blocks_rewrites_each_file_between_its_markers_or_none(report, tmp_path):
+    _, results_table = report
+    rows = [{"task": "SparseHopper", "variant": "sac", "seed": 0, "frames": 25, "eval_success_rate": 0.9}]
+    files = {path.relative_to(results_table.ROOT): markers for path, (_, markers) in results_table.blocks([]).items()}
+    for relative, (start, end) in files.items():
+        (tmp_path / relative).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / relative).write_text(f"head\n{start}\nold\n{end}\ntail\n", encoding="utf-8")
+    written = results_table.write_blocks(rows, tmp_path)
+    assert sorted(written) == sorted(tmp_path / relative for relative in files)
+    for path, (block, (start, end)) in results_table.blocks(rows, tmp_path).items():
+        assert path.read_text(encoding="utf-8") == f"head\n{start}\n{block}\n{end}\ntail\n"
+    study = tmp_path / "docs" / "shaping_study.md"
+    study.write_text("no markers", encoding="utf-8")
+    before = {path: path.read_text(encoding="utf-8") for path in written}
+    with pytest.raises(SystemExit, match="shaping_study.md: no <!-- sac-study:start -->"):
+        results_table.write_blocks(rows + [{**rows[0], "seed": 1}], tmp_path)
+    assert {path: path.read_text(encoding="utf-8") for path in written} == before  # nothing half-written
+
+
 def test_study_table_lists_every_tagged_setting_and_reads_each_seed(report):
     _, results_table = report
 
