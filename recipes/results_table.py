@@ -85,21 +85,23 @@ def per_seed(values: list[str]) -> str:
     return " / ".join(values)
 
 
-def study_table(rows: list[dict], tasks: tuple[str, ...] = STUDY_TASKS, prefix: str = "sac") -> str:
+def study_table(
+    rows: list[dict], tasks: tuple[str, ...] = STUDY_TASKS, prefix: str = "sac", budget: int = 300_000
+) -> str:
     """One line per setting of the study: every variant starting with ``prefix`` on ``tasks``, tags included.
 
     The untagged variants (the shipped defaults) come first, in the headline order, then the tagged
     settings by name. Per seed: the frames of its last evaluation (a run stopped early shows fewer),
-    its first evaluation at ≥ ``SUCCESS``, its best and its final success; "holding" counts the seeds
-    that held ≥ ``SUCCESS`` to their last evaluation.
+    its first evaluation at ≥ ``SUCCESS``, its best and its final success; "holding" counts, of the
+    seeds run to ``budget`` frames, those that held ≥ ``SUCCESS`` (a seed stopped earlier is not read).
 
     >>> rows = [{"task": "SparseHopper", "variant": v, "seed": s, "frames": f, "eval_success_rate": x}
     ...         for v, s, f, x in [("sac-nrt-reward/lr", 0, 25, 0.9), ("sac-nrt-reward/lr", 0, 50, 1.0),
     ...                            ("sac", 0, 25, 0.0), ("sac", 1, 25, 0.2), ("ppo", 0, 25, 1.0)]]
-    >>> print(study_table(rows, tasks=("SparseHopper",)))  # doctest: +NORMALIZE_WHITESPACE
-    | task | setting | seeds | frames, per seed | first ≥ 0.8 | best | final | seeds holding ≥ 0.8 |
+    >>> print(study_table(rows, tasks=("SparseHopper",), budget=50))  # doctest: +NORMALIZE_WHITESPACE
+    | task | setting | seeds | frames, per seed | first ≥ 0.8 | best | final | holding ≥ 0.8, of the seeds run to 50 |
     |---|---|---:|---|---|---|---|---:|
-    | SparseHopper | sac | 0, 1 | 25 / 25 | never / never | 0.0 / 0.2 | 0.0 / 0.2 | 0 of 2 |
+    | SparseHopper | sac | 0, 1 | 25 / 25 | never / never | 0.0 / 0.2 | 0.0 / 0.2 | 0 of 0 |
     | SparseHopper | sac-nrt-reward/lr | 0 | 50 | 25 | 1.0 | 1.0 | 1 of 1 |
     """
     order = [v for variants in HEADLINE_VARIANTS.values() for v in variants]
@@ -108,7 +110,8 @@ def study_table(rows: list[dict], tasks: tuple[str, ...] = STUDY_TASKS, prefix: 
         if r["task"] in tasks and r["variant"].split("/")[0].startswith(prefix):
             runs[(r["task"], r["variant"])][r["seed"]].append(r)
     lines = [
-        f"| task | setting | seeds | frames, per seed | first ≥ {SUCCESS} | best | final | seeds holding ≥ {SUCCESS} |",
+        f"| task | setting | seeds | frames, per seed | first ≥ {SUCCESS} | best | final "
+        f"| holding ≥ {SUCCESS}, of the seeds run to {budget:,} |",
         "|---|---|---:|---|---|---|---|---:|",
     ]
     for task in tasks:
@@ -118,6 +121,7 @@ def study_table(rows: list[dict], tasks: tuple[str, ...] = STUDY_TASKS, prefix: 
         for variant in variants:
             seeds = {s: sorted(rs, key=lambda r: r["frames"]) for s, rs in sorted(runs[(task, variant)].items())}
             firsts = [first_success(rs) for rs in seeds.values()]
+            full = [rs for rs in seeds.values() if rs[-1]["frames"] >= budget]
             cells = [
                 task,
                 variant,
@@ -126,7 +130,7 @@ def study_table(rows: list[dict], tasks: tuple[str, ...] = STUDY_TASKS, prefix: 
                 per_seed(["never" if f is None else f"{f:,}" for f in firsts]),
                 per_seed([f"{max(success_rates(rs)):.1f}" for rs in seeds.values()]),
                 per_seed([f"{rs[-1]['eval_success_rate']:.1f}" for rs in seeds.values()]),
-                f"{sum(held(success_rates(rs)) for rs in seeds.values())} of {len(seeds)}",
+                f"{sum(held(success_rates(rs)) for rs in full)} of {len(full)}",
             ]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
