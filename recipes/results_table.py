@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 from plot_results import HEADLINE_VARIANTS, read_rows
@@ -35,12 +36,18 @@ TASK_ORDER = ("SparseAnt", "SparseHalfCheetah", "SparseHopper", "NChain-9", "Min
 MAIN_JOB_TASKS = ("SparseAnt", "SparseHalfCheetah", "SparseHopper")
 
 
-def runs_of(rows: list[dict]) -> dict[tuple[str, str], dict[int, list[dict]]]:
-    """``(task, variant) -> seed -> rows sorted by frames`` for the headline variants."""
-    wanted = {v for variants in HEADLINE_VARIANTS.values() for v in variants}
+#: the headline variants in legend order (the order the tables list them in)
+HEADLINE_ORDER = [v for variants in HEADLINE_VARIANTS.values() for v in variants]
+
+
+def runs_of(
+    rows: list[dict], keep: Callable[[dict], bool] = lambda r: r["variant"] in HEADLINE_ORDER
+) -> dict[tuple[str, str], dict[int, list[dict]]]:
+    """``(task, variant) -> seed -> rows sorted by frames`` for the rows ``keep`` accepts (default: the
+    headline variants)."""
     runs: dict[tuple[str, str], dict[int, list[dict]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
-        if r["variant"] in wanted:
+        if keep(r):
             runs[(r["task"], r["variant"])][r["seed"]].append(r)
     for seeds in runs.values():
         for seed_rows in seeds.values():
@@ -56,7 +63,7 @@ def first_success(rows: list[dict]) -> int | None:
 
 def table(rows: list[dict], tasks: tuple[str, ...] = TASK_ORDER) -> str:
     """The markdown table of the headline variants of ``tasks`` (in that order)."""
-    order = [v for variants in HEADLINE_VARIANTS.values() for v in variants]
+    order = HEADLINE_ORDER
     runs = runs_of(rows)
     lines = [
         f"| task | variant | seeds | frames | first ≥ {SUCCESS}, per seed | seeds holding ≥ {SUCCESS} "
@@ -104,11 +111,8 @@ def study_table(
     | SparseHopper | sac | 0, 1 | 25 / 25 | never / never | 0.0 / 0.2 | 0.0 / 0.2 | 0 of 0 |
     | SparseHopper | sac-nrt-reward/lr | 0 | 50 | 25 | 1.0 | 1.0 | 1 of 1 |
     """
-    order = [v for variants in HEADLINE_VARIANTS.values() for v in variants]
-    runs: dict[tuple[str, str], dict[int, list[dict]]] = defaultdict(lambda: defaultdict(list))
-    for r in rows:
-        if r["task"] in tasks and r["variant"].split("/")[0].startswith(prefix):
-            runs[(r["task"], r["variant"])][r["seed"]].append(r)
+    order = HEADLINE_ORDER
+    runs = runs_of(rows, lambda r: r["task"] in tasks and r["variant"].split("/")[0].startswith(prefix))
     lines = [
         f"| task | setting | seeds | frames, per seed | first ≥ {SUCCESS} | best | final "
         f"| holding ≥ {SUCCESS}, of the seeds run to {budget:,} |",
@@ -119,7 +123,7 @@ def study_table(
             (v for t, v in runs if t == task), key=lambda v: (v not in order, order.index(v) if v in order else 0, v)
         )
         for variant in variants:
-            seeds = {s: sorted(rs, key=lambda r: r["frames"]) for s, rs in sorted(runs[(task, variant)].items())}
+            seeds = dict(sorted(runs[(task, variant)].items()))
             firsts = [first_success(rs) for rs in seeds.values()]
             full = [rs for rs in seeds.values() if rs[-1]["frames"] >= budget]
             cells = [
