@@ -144,11 +144,16 @@ def replace_block(text: str, block: str, path: Path, markers: tuple[str, str] = 
     """``text`` with the part between the ``markers`` (start, end) replaced by ``block``.
 
     Raises:
-        SystemExit: naming ``path`` when the markers are missing.
+        SystemExit: naming ``path`` when the markers are missing, or ``path`` and the lines of a marker that
+            appears more than once (which block is meant is then unclear, and a stray one would stay).
     """
     start, end = markers
     if start not in text or end not in text:
         raise SystemExit(f"{path}: no {start} ... {end} block to write the table into")
+    for marker in markers:
+        lines = [n for n, line in enumerate(text.splitlines(), 1) if marker in line]
+        if len(lines) > 1:
+            raise SystemExit(f"{path}: {marker} appears more than once, on lines {', '.join(map(str, lines))}")
     head, rest = text.split(start, 1)
     _, tail = rest.split(end, 1)
     return f"{head}{start}\n{block}\n{end}{tail}"

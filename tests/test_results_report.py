@@ -72,6 +72,10 @@ def test_table_counts_first_success_and_holding(report):
         SystemExit, match=r"README.md: no <!-- results-table:start --> \.\.\. <!-- results-table:end --> block"
     ):
         results_table.replace_block("no markers here", "x", Path("README.md"))
+    twice = f"{results_table.START}\nold\n{results_table.END}'))\n{results_table.END}\n"
+    repeated = r"README.md: <!-- results-table:end --> appears more than once, on lines 3, 4"
+    with pytest.raises(SystemExit, match=repeated):
+        results_table.replace_block(twice, "x", Path("README.md"))
 
 
 def test_write_blocks_rewrites_each_file_between_its_markers_or_none(report, tmp_path):
