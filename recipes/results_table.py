@@ -25,7 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from plot_results import HEADLINE_VARIANTS, read_rows
-from success_levels import SUCCESS, first_at, held, success_rates
+from success_levels import SUCCESS, at_level_from_first, first_at, held, success_rates
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results" / "results.json"
@@ -99,24 +99,25 @@ def study_table(
 
     The untagged variants (the shipped defaults) come first, in the headline order, then the tagged
     settings by name. Per seed: the frames of its last evaluation (a run stopped early shows fewer),
-    its first evaluation at ≥ ``SUCCESS``, its best and its final success; "holding" counts, of the
-    seeds run to ``budget`` frames, those that held ≥ ``SUCCESS`` (a seed stopped earlier is not read).
+    its first evaluation at ≥ ``SUCCESS``, how many of the evaluations from that one on are at ≥ ``SUCCESS``
+    ("k of n"; "-" when none is), its best and its final success; "holding" counts, of the seeds run to
+    ``budget`` frames, those that held ≥ ``SUCCESS`` (a seed stopped earlier is not read).
 
     >>> rows = [{"task": "SparseHopper", "variant": v, "seed": s, "frames": f, "eval_success_rate": x}
     ...         for v, s, f, x in [("sac-nrt-reward/lr", 0, 25, 0.9), ("sac-nrt-reward/lr", 0, 50, 1.0),
     ...                            ("sac", 0, 25, 0.0), ("sac", 1, 25, 0.2), ("ppo", 0, 25, 1.0)]]
     >>> print(study_table(rows, tasks=("SparseHopper",), budget=50))  # doctest: +NORMALIZE_WHITESPACE
-    | task | setting | seeds | frames, per seed | first ≥ 0.8 | best | final | holding ≥ 0.8, of the seeds run to 50 |
-    |---|---|---:|---|---|---|---|---:|
-    | SparseHopper | sac | 0, 1 | 25 / 25 | never / never | 0.0 / 0.2 | 0.0 / 0.2 | 0 of 0 |
-    | SparseHopper | sac-nrt-reward/lr | 0 | 50 | 25 | 1.0 | 1.0 | 1 of 1 |
+    | task | setting | seeds | frames | first ≥ 0.8 | ≥ 0.8 from there | best | final | held, of those run to 50 |
+    |---|---|---:|---|---|---|---|---|---:|
+    | SparseHopper | sac | 0, 1 | 25 / 25 | never / never | - / - | 0.0 / 0.2 | 0.0 / 0.2 | 0 of 0 |
+    | SparseHopper | sac-nrt-reward/lr | 0 | 50 | 25 | 2 of 2 | 1.0 | 1.0 | 1 of 1 |
     """
     order = HEADLINE_ORDER
     runs = runs_of(rows, lambda r: r["task"] in tasks and r["variant"].split("/")[0].startswith(prefix))
     lines = [
-        f"| task | setting | seeds | frames, per seed | first ≥ {SUCCESS} | best | final "
-        f"| holding ≥ {SUCCESS}, of the seeds run to {budget:,} |",
-        "|---|---|---:|---|---|---|---|---:|",
+        f"| task | setting | seeds | frames | first ≥ {SUCCESS} | ≥ {SUCCESS} from there | best | final "
+        f"| held, of those run to {budget:,} |",
+        "|---|---|---:|---|---|---|---|---|---:|",
     ]
     for task in tasks:
         variants = sorted(
@@ -125,6 +126,7 @@ def study_table(
         for variant in variants:
             seeds = dict(sorted(runs[(task, variant)].items()))
             firsts = [first_success(rs) for rs in seeds.values()]
+            stays = [at_level_from_first(success_rates(rs)) for rs in seeds.values()]
             full = [rs for rs in seeds.values() if rs[-1]["frames"] >= budget]
             cells = [
                 task,
@@ -132,6 +134,7 @@ def study_table(
                 ", ".join(str(s) for s in seeds),
                 per_seed([f"{rs[-1]['frames']:,}" for rs in seeds.values()]),
                 per_seed(["never" if f is None else f"{f:,}" for f in firsts]),
+                per_seed(["-" if k is None else f"{k[0]} of {k[1]}" for k in stays]),
                 per_seed([f"{max(success_rates(rs)):.1f}" for rs in seeds.values()]),
                 per_seed([f"{rs[-1]['eval_success_rate']:.1f}" for rs in seeds.values()]),
                 f"{sum(held(success_rates(rs)) for rs in full)} of {len(full)}",

@@ -3,7 +3,8 @@
 A run *reaches* the target at its first evaluation with deterministic success ≥ :data:`SUCCESS`;
 it *holds* it when, from there on, no evaluation falls below :data:`HOLD_FLOOR` and the final one
 is ≥ :data:`SUCCESS` (the targets the results of ``docs/results/README.md`` are read against).
-``results_table.py``, ``summarize_results.py`` and ``evaluation_table.py`` read through it.
+How long it stays there is counted by :func:`at_level_from_first`. ``results_table.py``,
+``summarize_results.py`` and ``evaluation_table.py`` read through it.
 """
 
 from __future__ import annotations
@@ -52,3 +53,21 @@ def held(rates: Sequence[float]) -> bool:
     """
     first = first_at(rates)
     return first is not None and min(rates[first:]) >= HOLD_FLOOR and rates[-1] >= SUCCESS
+
+
+def at_level_from_first(rates: Sequence[float]) -> tuple[int, int] | None:
+    """``(k, n)``: of the ``n`` evaluations from the first at :data:`SUCCESS` on (it included), ``k`` are at
+    ≥ :data:`SUCCESS`; ``None`` when none reaches it. A run held on its last evaluation only reads ``(1, 1)``.
+
+    >>> at_level_from_first([0.2, 0.9, 0.6, 0.8])
+    (2, 3)
+    >>> at_level_from_first([0.0, 0.0, 0.9])
+    (1, 1)
+    >>> at_level_from_first([0.1, 0.7]) is None
+    True
+    """
+    first = first_at(rates)
+    if first is None:
+        return None
+    later = rates[first:]
+    return sum(rate >= SUCCESS for rate in later), len(later)

@@ -107,11 +107,12 @@ def test_study_table_lists_every_tagged_setting_and_reads_each_seed(report):
     rows += [row("sac-nrt-reward/x", 0, frames, x) for frames, x in [(25, 0.8), (50, 0.5), (75, 1.0)]]
     rows += [row("sac-nrt-reward", 0, 25, 1.0), row("ppo-nrt-reward", 0, 25, 1.0), row("sac", 0, 25, 0.0, "SparseAnt")]
     lines = results_table.study_table(rows, budget=50).splitlines()
-    assert lines[0].endswith("| holding ≥ 0.8, of the seeds run to 50 |")
+    assert lines[0].endswith("| ≥ 0.8 from there | best | final | held, of those run to 50 |")
     assert lines[2:] == [  # seeds stopped before 50 frames are not read for holding
-        "| SparseHopper | sac-nrt-reward | 0 | 25 | 25 | 1.0 | 1.0 | 0 of 0 |",
-        "| SparseHopper | sac-nrt-reward/x | 0, 1 | 75 / 50 | 25 / 25 | 1.0 / 0.9 | 1.0 / 0.0 | 0 of 2 |",
-        "| SparseAnt | sac | 0 | 25 | never | 0.0 | 0.0 | 0 of 0 |",
+        "| SparseHopper | sac-nrt-reward | 0 | 25 | 25 | 1 of 1 | 1.0 | 1.0 | 0 of 0 |",
+        "| SparseHopper | sac-nrt-reward/x | 0, 1 | 75 / 50 | 25 / 25 | 2 of 3 / 1 of 2 | 1.0 / 0.9 | 1.0 / 0.0 "
+        "| 0 of 2 |",
+        "| SparseAnt | sac | 0 | 25 | never | - | 0.0 | 0.0 | 0 of 0 |",
     ]
     missing = r"shaping_study.md: no <!-- sac-study:start --> \.\.\. <!-- sac-study:end -->"
     with pytest.raises(SystemExit, match=missing):
