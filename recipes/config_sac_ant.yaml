@@ -44,6 +44,8 @@ loss:
   tau: 0.005                 # soft update rate of the delayed Q networks (Polyak averaging)
   utd_ratio: 1.0             # gradient steps per collected frame
   reward_scale: 1.0          # factor on the training reward (value-target scale): each sampled batch's, in the Q targets
+  entropy_backup: true       # the Q targets include SAC's -alpha log pi(a'|s') term; false: the entropy enters the
+                             # actor's loss only (no entropy reward in the values)
 
 optim:
   lr: 0.0003                 # Adam, actor, Q networks and temperature

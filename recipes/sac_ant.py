@@ -94,6 +94,7 @@ def main(argv: list[str]) -> dict[str, float]:
         gamma=cfg.loss.gamma,
         alpha_init=cfg.loss.alpha_init,
         loss_function=cfg.loss.loss_function,
+        entropy_backup=cfg.loss.entropy_backup,  # false: the entropy in the actor's loss only, not the Q targets
         reward_key="train_reward",  # the sampled batch's reward_key times loss.reward_scale (training_reward)
     )
     optim = torch.optim.Adam(loss_module.trainable_parameters(), lr=cfg.optim.lr, fused=True)

@@ -119,7 +119,11 @@ class TanhNormalSACLoss(nn.Module):
       networks' parameters not trained by it;
     * ``loss_alpha``: ``-log(alpha) (log pi(a~|s) + target_entropy)``, ``target_entropy = -dim(a)``;
 
-    each averaged over the batch; ``alpha`` and ``entropy`` (``-mean log pi(a~|s)``) beside them.
+    each averaged over the batch; ``alpha`` and ``entropy`` (``-mean log pi(a~|s)``) beside them. With
+    ``entropy_backup=False`` the targets leave out ``- alpha log pi(a'|s')`` (``y = r + gamma (1 -
+    terminated) min_k Q'_k(s', a')``): the entropy then shapes the actor's loss only, not the values
+    (the "no entropy reward" SAC of Yu et al., 2022, arXiv:2201.12434; ``SACLoss`` has no such option).
+    The same random numbers are drawn either way.
 
     Args:
         actor_net: the module from the policy key to ``(loc, scale)`` (the actor's, shared with it).
@@ -131,6 +135,7 @@ class TanhNormalSACLoss(nn.Module):
         alpha_init: the initial temperature.
         loss_function: ``distance_loss``'s name (``"l2"``, ``"smooth_l1"``, ``"l1"``).
         reward_key: the reward the targets use, under ``"next"``.
+        entropy_backup: whether the Q targets include the entropy term (SAC's, the default).
 
     Examples:
         >>> import torch
@@ -164,6 +169,7 @@ class TanhNormalSACLoss(nn.Module):
         alpha_init: float = 1.0,
         loss_function: str = "l2",
         reward_key: NestedKey = "reward",
+        entropy_backup: bool = True,
     ) -> None:
         super().__init__()
         self.actor_net = actor_net
@@ -175,6 +181,7 @@ class TanhNormalSACLoss(nn.Module):
         self.target_entropy = -float(low.numel())
         self.obs_key, self.reward_key = obs_key, reward_key
         self.gamma, self.loss_function = gamma, loss_function
+        self.entropy_backup = entropy_backup
 
     def _sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc, scale = self.actor_net(obs)
@@ -192,7 +199,8 @@ class TanhNormalSACLoss(nn.Module):
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
             next_action, next_log_prob = self._sample(next_obs)
-            next_value = (self._q_values(self.target_q_nets, next_action, next_obs) - alpha * next_log_prob).min(0)[0]
+            next_q = self._q_values(self.target_q_nets, next_action, next_obs)
+            next_value = (next_q - alpha * next_log_prob if self.entropy_backup else next_q).min(0)[0]
             target = reward + self.gamma * not_terminated * next_value
         q = self._q_values(self.q_nets, action, obs)
         loss_qvalue = distance_loss(q, target.expand_as(q), loss_function=self.loss_function).sum(0).mean()

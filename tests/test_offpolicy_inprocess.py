@@ -63,6 +63,27 @@ def test_sac_reward_scale_0_trains_the_sparse_and_the_translated_reward_alike(re
     assert losses["sac", 1] != losses["sac-nrt-reward", 1]
 
 
+def test_sac_entropy_backup_reaches_the_q_targets_only(recipes, tmp_path):
+    """``loss.entropy_backup=false`` changes the Q losses from the first update on; the first update's actor and
+    temperature losses (taken on the same parameters and draws) stay SAC's."""
+    import sac_ant
+
+    args = [
+        "collector.total_frames=200", "collector.frames_per_batch=100", "collector.init_random_frames=100",
+        "eval.interval=200", "eval.episodes=1", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.01",
+        "model.hidden=[16]", "logger.backend=csv", f"logger.dir={tmp_path}", "env.name=SparseHopper", "compile=false",
+    ]  # fmt: skip
+    logged = {}
+    for backup in ("true", "false"):
+        sac_ant.main([*args, f"loss.entropy_backup={backup}", f"logger.tag=backup-{backup}"])
+        run = tmp_path / f"SparseHopper-sac-nrt-reward-backup-{backup}-s0"
+        logged[backup] = {name: scalar(run, f"train/{name}") for name in ("loss_qvalue", "loss_actor", "loss_alpha")}
+    assert len(logged["true"]["loss_qvalue"]) == 2  # one gradient step a batch (0.01 x 100)
+    assert logged["true"]["loss_qvalue"][0] != logged["false"]["loss_qvalue"][0]
+    for name in ("loss_actor", "loss_alpha"):
+        assert logged["true"][name][0] == pytest.approx(logged["false"][name][0]), name
+
+
 def test_dqn_nchain_main_in_process(recipes, tmp_path):
     import dqn_nchain
 

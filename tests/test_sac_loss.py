@@ -126,6 +126,32 @@ def test_terminated_rows_do_not_bootstrap(utils_sac):
     torch.testing.assert_close(out["loss_qvalue"], 2 * batch["next", "reward"].pow(2).mean())
 
 
+def test_without_entropy_backup_the_targets_are_the_delayed_q_minimum(utils_sac):
+    """``entropy_backup=False``: ``y = r + gamma (1 - terminated) min_k Q'_k(s', a')``, computed here by hand on the
+    same draws; the actor's and the temperature's losses are those of SAC's targets."""
+    low, high = -torch.ones(N_ACT), torch.ones(N_ACT)
+    _, loss, _ = make_pair(utils_sac, "l2", low, high)
+    batch = make_batch(low, high)
+    torch.manual_seed(7)
+    with_entropy = loss(batch.clone())
+    loss.entropy_backup = False
+    torch.manual_seed(7)
+    out = loss(batch.clone())
+    with torch.no_grad():
+        torch.manual_seed(7)
+        next_obs = batch["next", "observation"]
+        next_action, _ = loss._sample(next_obs)
+        next_q = torch.stack([q(torch.cat([next_action, next_obs], -1)) for q in loss.target_q_nets]).min(0)[0]
+        not_terminated = 1.0 - batch["next", "terminated"].float()
+        target = batch["next", "reward"] + 0.9 * not_terminated * next_q
+        q = torch.stack([q(torch.cat([batch["action"], batch["observation"]], -1)) for q in loss.q_nets])
+        want = (q - target).pow(2).sum(0).mean()
+    torch.testing.assert_close(out["loss_qvalue"], want)
+    assert not torch.allclose(out["loss_qvalue"], with_entropy["loss_qvalue"])
+    for key in ("loss_actor", "loss_alpha", "entropy"):
+        torch.testing.assert_close(out[key], with_entropy[key], msg=key)
+
+
 def test_soft_update_is_polyak_averaging(utils_sac):
     low, high = -torch.ones(N_ACT), torch.ones(N_ACT)
     _, loss, _ = make_pair(utils_sac, "l2", low, high)
