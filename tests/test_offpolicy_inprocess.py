@@ -17,6 +17,14 @@ def recipes(monkeypatch):
     monkeypatch.syspath_prepend(str(RECIPES))
 
 
+#: a tiny SAC run on sparse Hopper (later keys on the command line override these)
+SAC_STOP = [
+    "collector.total_frames=400", "collector.frames_per_batch=100", "collector.init_random_frames=100",
+    "eval.interval=100", "eval.episodes=1", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.05",
+    "model.hidden=[16]", "logger.backend=csv", "env.name=SparseHopper", "checkpoint.buffer=true", "compile=false",
+]  # fmt: skip
+
+
 def scalar(run: Path, name: str) -> list[tuple[int, float]]:
     text = (run / run.name / "scalars" / f"{name}.csv").read_text().splitlines()
     return [(int(step), float(value)) for step, value in (line.split(",") for line in text)]
@@ -47,11 +55,7 @@ def test_sac_reward_scale_0_trains_the_sparse_and_the_translated_reward_alike(re
     ``sac-nrt-reward`` (the translated one) then log the same Q losses, batch for batch; at 1 they differ."""
     import sac_ant
 
-    args = [
-        "collector.total_frames=300", "collector.frames_per_batch=100", "collector.init_random_frames=100",
-        "eval.interval=300", "eval.episodes=1", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.05",
-        "model.hidden=[16]", "logger.backend=csv", f"logger.dir={tmp_path}", "env.name=SparseHopper", "compile=false",
-    ]  # fmt: skip
+    args = [*SAC_STOP, "collector.total_frames=300", "eval.interval=300", f"logger.dir={tmp_path}"]
     losses = {}
     for variant in ("sac", "sac-nrt-reward"):
         for scale in (0, 1):
@@ -68,11 +72,8 @@ def test_sac_entropy_backup_reaches_the_q_targets_only(recipes, tmp_path):
     temperature losses (taken on the same parameters and draws) stay SAC's."""
     import sac_ant
 
-    args = [
-        "collector.total_frames=200", "collector.frames_per_batch=100", "collector.init_random_frames=100",
-        "eval.interval=200", "eval.episodes=1", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.01",
-        "model.hidden=[16]", "logger.backend=csv", f"logger.dir={tmp_path}", "env.name=SparseHopper", "compile=false",
-    ]  # fmt: skip
+    args = [*SAC_STOP, "collector.total_frames=200", "eval.interval=200", "loss.utd_ratio=0.01"]
+    args.append(f"logger.dir={tmp_path}")
     logged = {}
     for backup in ("true", "false"):
         sac_ant.main([*args, f"loss.entropy_backup={backup}", f"logger.tag=backup-{backup}"])
@@ -146,13 +147,6 @@ def test_sac_with_counterfactual_experiences_sees_the_rm_state(recipes, tmp_path
     checkpoint = torch.load(tmp_path / "SparseHopper-sac-nrt-crm-s0" / "checkpoint.pt", weights_only=False)
     first = next(v for k, v in checkpoint["loss"].items() if k.endswith("weight") and "actor" in k)
     assert first.shape[-1] == 11 + 6  # Hopper's 11 observations and the machine's 6 states, one-hot
-
-
-SAC_STOP = [
-    "collector.total_frames=400", "collector.frames_per_batch=100", "collector.init_random_frames=100",
-    "eval.interval=100", "eval.episodes=1", "env.max_steps=40", "buffer.batch_size=16", "loss.utd_ratio=0.05",
-    "model.hidden=[16]", "logger.backend=csv", "env.name=SparseHopper", "checkpoint.buffer=true", "compile=false",
-]  # fmt: skip
 
 
 def signal_at_log(monkeypatch, utils_common, at_frames: int, times: int) -> None:
